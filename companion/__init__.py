@@ -1,0 +1,1 @@
+"""The companion process: the only room where MAVLink meets the planner."""
