@@ -116,8 +116,21 @@ FIG12B_ART = """
 """
 
 
+#: Fig. 14 (sec. 5.2 text): four obstacle cells set diagonally around the goal (17, 18)
+FIG14_GOAL = (17, 18)
+FIG14_GUARDS = ((16, 19), (16, 17), (18, 17), (18, 19))
+
+
+def _with_cells(grid: GridMap, cells) -> GridMap:
+    occ = grid.occupied.copy()
+    for x, y in cells:
+        occ[y, x] = True
+    return grid.with_occupied(occ)
+
+
 def _build() -> dict[str, PaperScenario]:
     fig9 = grid_from_art(FIG9_ART)
+    fig14 = _with_cells(fig9, FIG14_GUARDS)
     fig12a = grid_from_art(FIG12A_ART)
     fig12b = grid_from_art(FIG12B_ART)
     items = [
@@ -136,6 +149,16 @@ def _build() -> dict[str, PaperScenario]:
         PaperScenario("paper-fig13", fig12a, (1, 1), (18, 18),
                       "Fig. 13: improved A* against bidirectional A* on Fig. 12(a)'s map and "
                       "query (the paper keeps map, start and goal the same)."),
+        PaperScenario("paper-fig14", fig14, (1, 1), FIG14_GOAL,
+                      "Figs. 14-17: Fig. 9's map plus the four obstacle cells that sec. 5.2 "
+                      "places at (16, 19), (16, 17), (18, 17), (18, 19) around the goal (17, 18), "
+                      "where attraction and repulsion balance for the traditional APF. The text "
+                      "gives no start: (1, 1), lower-left as in Fig. 10."),
+        PaperScenario("paper-fig18", fig14, (1, 1), FIG14_GOAL,
+                      "Fig. 18 / Table 3: the text does not describe this map; sec. 5.3 compares "
+                      "the fused planner of sec. 5.2 with RRT and ant colony, so this is the "
+                      "Figs. 14-17 environment and query: Fig. 9's map with the four goal "
+                      "guards, start (1, 1), goal (17, 18)."),
     ]
     return {s.name: s for s in items}
 
