@@ -1,0 +1,483 @@
+"""What the companion knows of the world: an ENU occupancy grid and a list of moving obstacles.
+
+Layers (all on one grid around home, local ENU metres, `occupied[row, col]`):
+- **static**: the prior map (`--map`, any `GridMap.load` format, laid with its own origin
+  relative to home) and the geofence (inclusion polygons: outside blocked; exclusion polygons
+  and circles: inside blocked). Never decays.
+- **sensed**: log-odds occupancy from OBSTACLE_DISTANCE. Every cell of a sector's wedge closer
+  than the reading is a miss (ray clearing), the point at the reading on the sector's centre line
+  is a hit (it first wipes out any free evidence of that cell, so an obstacle that appears
+  in known free space is blocked by the very first scan that sees it). Misses pull a cell back to free, so an obstacle that moved away leaves no ghost after
+  a few scans; cells out of sight decay towards unknown with time constant `decay_s`.
+- **tracks**: hits of the latest scan clustered by angular neighbourhood, associated with the
+  tracks of earlier scans (nearest within a gate) and given a filtered velocity. Tracks that move
+  are the dynamic obstacles handed to the local planner.
+
+OBSTACLE_DISTANCE per the MAVLink spec: sector i is centred on angle_offset + i * increment
+degrees (increment_f when non-zero, else increment), clockwise from the nose for
+MAV_FRAME_BODY_FRD, from north for MAV_FRAME_GLOBAL / LOCAL_NED; distances in cm;
+max_distance + 1 = nothing within range (the whole wedge is cleared to max_distance);
+UINT16_MAX = no data (sector skipped). The spec makes 0 valid ("touching"): readings below
+min_distance are taken as an obstacle at min_distance (the safe side) and counted.
+
+Planning uses the occupied layers inflated by rover_radius_m + margin_m (gaps of 2 * radius +
+0.5 m stay passable, see `WorldConfig`); a route is checked against the layers inflated by the
+rover radius alone (`route_is_clear`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from companion.config import WorldConfig
+from planner.grid import GridMap
+
+log = logging.getLogger(__name__)
+
+UINT16_MAX = 65535
+FRAME_BODY_FRD = 12
+NORTH_FRAMES = (0, 1)  # MAV_FRAME_GLOBAL, MAV_FRAME_LOCAL_NED: north aligned
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One OBSTACLE_DISTANCE decoded: per used sector its ENU angle and what it says.
+
+    `angle_rad` is the sector centre as an ENU angle (counter-clockwise from east),
+    `range_m` the reading in metres (for `nothing` sectors: max_range_m),
+    `nothing` True where the reading was max_distance + 1, `half_width_rad` half a sector.
+    """
+
+    angle_rad: np.ndarray
+    range_m: np.ndarray
+    nothing: np.ndarray
+    min_range_m: float
+    max_range_m: float
+    half_width_rad: float
+    close_readings: int = 0
+    bad_readings: int = 0
+
+
+def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
+    """An OBSTACLE_DISTANCE message and the rover's ENU yaw -> a `Scan` (None when unusable)."""
+    inc_deg = float(msg.increment_f) if getattr(msg, "increment_f", 0.0) > 0 else float(msg.increment)
+    if not (math.isfinite(inc_deg) and inc_deg > 0):
+        return None
+    frame = getattr(msg, "frame", FRAME_BODY_FRD)
+    if frame == FRAME_BODY_FRD:
+        ref_enu = yaw_enu_rad          # nose direction; body angles run clockwise from it
+    elif frame in NORTH_FRAMES:
+        ref_enu = math.pi / 2.0        # north
+    else:
+        return None
+    offset_deg = float(getattr(msg, "angle_offset", 0.0))
+    n_used = min(len(msg.distances), int(math.ceil(360.0 / inc_deg - 1e-9)))
+    d = np.asarray(msg.distances[:n_used], dtype=np.int64)
+    min_cm, max_cm = int(msg.min_distance), int(msg.max_distance)
+    if max_cm <= min_cm or max_cm <= 0:
+        return None
+    idx = np.arange(n_used)
+    no_data = d == UINT16_MAX
+    nothing = d == max_cm + 1
+    bad = (d > max_cm + 1) & ~no_data
+    close = (d < min_cm) & ~no_data
+    valid = ~no_data & ~bad
+    rng = np.clip(d, min_cm, max_cm).astype(float) / 100.0
+    rng[nothing] = max_cm / 100.0
+    body_deg = offset_deg + idx * inc_deg
+    angle = ref_enu - np.radians(body_deg)        # clockwise in the sensor frame
+    angle = (angle + math.pi) % (2 * math.pi) - math.pi
+    return Scan(angle[valid], rng[valid], nothing[valid], min_cm / 100.0, max_cm / 100.0,
+                math.radians(inc_deg) / 2.0, int(close.sum()), int(bad.sum()))
+
+
+@dataclass
+class Track:
+    """A tracked obstacle cluster in ENU metres."""
+
+    x_m: float
+    y_m: float
+    r_m: float
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    last_s: float = 0.0
+    hits: int = 1
+
+    @property
+    def speed_mps(self) -> float:
+        """Filtered speed in m/s."""
+        return math.hypot(self.vx_mps, self.vy_mps)
+
+
+def _disk(radius_cells: float) -> np.ndarray:
+    """Structuring element: offsets whose centre distance is strictly below `radius_cells`."""
+    k = max(int(math.ceil(radius_cells)), 0)
+    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+    disk = (xx * xx + yy * yy) < radius_cells * radius_cells - 1e-9
+    disk[k, k] = True
+    return disk
+
+
+def _dilate(occ: np.ndarray, disk: np.ndarray) -> np.ndarray:
+    if disk.shape == (1, 1):
+        return occ.copy()
+    return ndimage.binary_dilation(occ, structure=disk)
+
+
+def rasterise_polygon(poly_m, xs_m: np.ndarray, ys_m: np.ndarray) -> np.ndarray:
+    """Bool mask [row, col] of cell centres (ENU xs_m per column, ys_m per row) inside a polygon."""
+    from matplotlib.path import Path as MplPath
+
+    xx, yy = np.meshgrid(xs_m, ys_m)
+    pts = np.column_stack([xx.ravel(), yy.ravel()])
+    return MplPath(np.asarray(poly_m, dtype=float)).contains_points(pts).reshape(xx.shape)
+
+
+class WorldModel:
+    """Occupancy layers + tracker on a fixed ENU grid (see the module docstring)."""
+
+    def __init__(self, origin_m: tuple[float, float], size_cells: tuple[int, int],
+                 cfg: WorldConfig = WorldConfig()) -> None:
+        self.cfg = cfg
+        self.res = cfg.resolution_m
+        self.origin = (float(origin_m[0]), float(origin_m[1]))
+        rows, cols = int(size_cells[0]), int(size_cells[1])
+        if rows <= 0 or cols <= 0:
+            raise ValueError("grid size must be positive")
+        self.shape = (rows, cols)
+        self.static = np.zeros(self.shape, dtype=bool)
+        self.logodds = np.zeros(self.shape, dtype=np.float32)
+        self.xs_m = self.origin[0] + (np.arange(cols) + 0.5) * self.res
+        self.ys_m = self.origin[1] + (np.arange(rows) + 0.5) * self.res
+        self._plan_disk = _disk((cfg.rover_radius_m + cfg.margin_m) / self.res)
+        self._hard_disk = _disk(cfg.rover_radius_m / self.res)
+        self._static_plan = np.zeros(self.shape, dtype=bool)
+        self._static_hard = np.zeros(self.shape, dtype=bool)
+        self._sensed_plan = np.zeros(self.shape, dtype=bool)
+        self._sensed_hard = np.zeros(self.shape, dtype=bool)
+        self.tracks: list[Track] = []
+        self.version = 0
+        self.scans = 0
+        self.last_scan_s: float | None = None
+        self._last_decay_s: float | None = None
+        self.counters = {"close_readings": 0, "bad_readings": 0, "scans_without_pose": 0,
+                         "empty_scans": 0}
+
+    # --- construction helpers ------------------------------------------------------------
+    @classmethod
+    def around(cls, points_m, cfg: WorldConfig = WorldConfig(), extent=None) -> "WorldModel":
+        """A model whose grid covers `points_m` (and the `extent` box) with `cfg.pad_m` around."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        if extent is not None:
+            lo = np.minimum(lo, extent[0])
+            hi = np.maximum(hi, extent[1])
+        lo = lo - cfg.pad_m
+        hi = hi + cfg.pad_m
+        res = cfg.resolution_m
+        lo = np.floor(lo / res) * res
+        cols = int(math.ceil((hi[0] - lo[0]) / res))
+        rows = int(math.ceil((hi[1] - lo[1]) / res))
+        return cls((float(lo[0]), float(lo[1])), (rows, cols), cfg)
+
+    def grid_template(self) -> GridMap:
+        """An empty GridMap with this model's placement (for frame conversions)."""
+        return GridMap(np.zeros(self.shape, dtype=bool), self.res, self.origin)
+
+    def _cells_of(self, x_m, y_m):
+        i = np.floor((np.asarray(x_m) - self.origin[0]) / self.res).astype(np.int64)
+        j = np.floor((np.asarray(y_m) - self.origin[1]) / self.res).astype(np.int64)
+        return i, j
+
+    def _refresh_static(self) -> None:
+        self._static_plan = _dilate(self.static, self._plan_disk)
+        self._static_hard = _dilate(self.static, self._hard_disk)
+        self.version += 1
+
+    def add_prior_map(self, grid: GridMap) -> None:
+        """Lay a prior map (its own origin and resolution, ENU around home) into the static layer.
+
+        Each model cell takes the map cell under its centre; off-map cells stay as they are.
+        """
+        xx, yy = np.meshgrid(self.xs_m, self.ys_m)
+        ci = np.floor((xx - grid.origin[0]) / grid.resolution).astype(np.int64)
+        cj = np.floor((yy - grid.origin[1]) / grid.resolution).astype(np.int64)
+        on = (ci >= 0) & (ci < grid.width) & (cj >= 0) & (cj < grid.height)
+        blocked = np.zeros(self.shape, dtype=bool)
+        blocked[on] = grid.occupied[cj[on], ci[on]]
+        self.static |= blocked
+        self._refresh_static()
+
+    def add_fence(self, fence: dict) -> None:
+        """Rasterise a geofence (from `MissionClient.fence`) into the static layer."""
+        blocked = np.zeros(self.shape, dtype=bool)
+        if fence.get("inclusion"):
+            inside_any = np.zeros(self.shape, dtype=bool)
+            for poly in fence["inclusion"]:
+                inside_any |= rasterise_polygon(poly, self.xs_m, self.ys_m)
+            blocked |= ~inside_any
+        for poly in fence.get("exclusion", []):
+            blocked |= rasterise_polygon(poly, self.xs_m, self.ys_m)
+        xx, yy = np.meshgrid(self.xs_m, self.ys_m)
+        incl = fence.get("inclusion_circles", [])
+        if incl:
+            inside_any = np.zeros(self.shape, dtype=bool)
+            for cx, cy, r in incl:
+                inside_any |= (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+            blocked |= ~inside_any
+        for cx, cy, r in fence.get("exclusion_circles", []):
+            blocked |= (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+        self.static |= blocked
+        self._refresh_static()
+
+    # --- sensing -------------------------------------------------------------------------
+    def integrate(self, msg, pose_x_m: float, pose_y_m: float, yaw_enu_rad: float,
+                  now_s: float) -> Scan | None:
+        """Fold one OBSTACLE_DISTANCE taken at the given ENU pose into the sensed layer."""
+        scan = decode_obstacle_distance(msg, yaw_enu_rad)
+        if scan is None:
+            self.counters["bad_readings"] += 1
+            return None
+        self.counters["close_readings"] += scan.close_readings
+        self.counters["bad_readings"] += scan.bad_readings
+        if len(scan.angle_rad) == 0:
+            self.counters["empty_scans"] += 1
+            return scan
+        self._decay(now_s)
+        self._integrate_scan(scan, pose_x_m, pose_y_m)
+        self._update_tracks(scan, pose_x_m, pose_y_m, now_s)
+        self.last_scan_s = now_s
+        self.scans += 1
+        return scan
+
+    def _window(self, x_m: float, y_m: float, reach_m: float):
+        i0, j0 = self._cells_of(x_m - reach_m, y_m - reach_m)
+        i1, j1 = self._cells_of(x_m + reach_m, y_m + reach_m)
+        i0, j0 = max(int(i0), 0), max(int(j0), 0)
+        i1, j1 = min(int(i1) + 1, self.shape[1]), min(int(j1) + 1, self.shape[0])
+        return slice(j0, j1), slice(i0, i1)
+
+    def _integrate_scan(self, scan: Scan, px: float, py: float) -> None:
+        cfg = self.cfg
+        reach = scan.max_range_m + self.res
+        rs, cs = self._window(px, py, reach)
+        if rs.start >= rs.stop or cs.start >= cs.stop:
+            return
+        dx = self.xs_m[cs][None, :] - px
+        dy = self.ys_m[rs][:, None] - py
+        r = np.hypot(dx, dy)
+        bearing = np.arctan2(dy, dx)
+        # sector lookup: nearest sector centre within its half width
+        order = np.argsort(scan.angle_rad)
+        a_sorted = scan.angle_rad[order]
+        k = np.searchsorted(a_sorted, bearing)
+        k_lo = (k - 1) % len(a_sorted)
+        k_hi = k % len(a_sorted)
+        d_lo = np.abs((bearing - a_sorted[k_lo] + np.pi) % (2 * np.pi) - np.pi)
+        d_hi = np.abs((bearing - a_sorted[k_hi] + np.pi) % (2 * np.pi) - np.pi)
+        use_hi = d_hi < d_lo
+        sec = np.where(use_hi, order[k_hi], order[k_lo])
+        dang = np.where(use_hi, d_hi, d_lo)
+        covered = dang <= scan.half_width_rad + 1e-9
+        reading = scan.range_m[sec]
+        nothing = scan.nothing[sec]
+        half_diag = self.res * 0.7072
+        miss = covered & np.where(nothing, r <= scan.max_range_m, r < reading - half_diag)
+        lo = self.logodds[rs, cs]
+        lo[miss] += cfg.l_miss
+        # hits: the point at the reading on each sector's centre line
+        hit = ~scan.nothing
+        hx = px + scan.range_m[hit] * np.cos(scan.angle_rad[hit])
+        hy = py + scan.range_m[hit] * np.sin(scan.angle_rad[hit])
+        hi_, hj_ = self._cells_of(hx, hy)
+        on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
+        hi_, hj_ = hi_[on], hj_[on]
+        # the rover's own disc is never an obstacle
+        self_disc = r <= cfg.rover_radius_m
+        np.clip(lo, cfg.l_min, cfg.l_max, out=lo)
+        self.logodds[rs, cs] = lo
+        if len(hi_):
+            # safety first: a hit wipes out earlier free evidence, so a new obstacle shows at once
+            vals = np.maximum(self.logodds[hj_, hi_], 0.0) + cfg.l_hit
+            self.logodds[hj_, hi_] = np.minimum(vals, cfg.l_max)
+        lo = self.logodds[rs, cs]
+        lo[self_disc] = np.minimum(lo[self_disc], 0.0)
+        self.logodds[rs, cs] = lo
+        self._refresh_sensed_window(px, py, reach)
+
+    def _refresh_sensed_window(self, px: float, py: float, reach_m: float) -> None:
+        pad = self.cfg.rover_radius_m + self.cfg.margin_m + 2 * self.res
+        rs, cs = self._window(px, py, reach_m + pad)
+        occ = self.logodds[rs, cs] > self.cfg.l_occupied
+        plan = _dilate(occ, self._plan_disk)
+        hard = _dilate(occ, self._hard_disk)
+        # keep the band at the window's edge from the old values (its sources may lie outside)
+        m = int(math.ceil(pad / self.res))
+        inner = (slice(m if rs.start > 0 else 0, plan.shape[0] - (m if rs.stop < self.shape[0] else 0)),
+                 slice(m if cs.start > 0 else 0, plan.shape[1] - (m if cs.stop < self.shape[1] else 0)))
+        tgt_p = self._sensed_plan[rs, cs]
+        tgt_h = self._sensed_hard[rs, cs]
+        tgt_p[inner] = plan[inner]
+        tgt_h[inner] = hard[inner]
+        tgt_p |= plan
+        tgt_h |= hard
+        self.version += 1
+
+    def _decay(self, now_s: float) -> None:
+        """Pull every cell towards unknown (log-odds 0), once a second, time constant decay_s."""
+        if self._last_decay_s is None:
+            self._last_decay_s = now_s
+            return
+        dt = now_s - self._last_decay_s
+        if dt < 1.0 and dt >= 0:
+            return
+        self._last_decay_s = now_s
+        if dt <= 0:
+            return
+        self.logodds *= np.float32(math.exp(-dt / self.cfg.decay_s))
+        occ = self.logodds > self.cfg.l_occupied
+        self._sensed_plan = _dilate(occ, self._plan_disk)
+        self._sensed_hard = _dilate(occ, self._hard_disk)
+        self.version += 1
+
+    # --- tracker -------------------------------------------------------------------------
+    def _clusters(self, scan: Scan, px: float, py: float) -> list[tuple[float, float, float]]:
+        hit = ~scan.nothing
+        if not hit.any():
+            return []
+        order = np.argsort(scan.angle_rad[hit])
+        ang = scan.angle_rad[hit][order]
+        rng = scan.range_m[hit][order]
+        pts = np.column_stack([px + rng * np.cos(ang), py + rng * np.sin(ang)])
+        gaps = np.hypot(*np.diff(np.vstack([pts, pts[:1]]), axis=0).T)
+        # angular adjacency: consecutive sectors only (a missing sector splits a cluster)
+        dang = np.diff(np.concatenate([ang, ang[:1] + 2 * np.pi]))
+        linked = (gaps <= self.cfg.cluster_gap_m) & (dang <= 2.2 * scan.half_width_rad)
+        n = len(pts)
+        if linked.all():
+            return []  # one ring around the rover: walls, not a mover
+        start = int(np.argmin(linked)) + 1  # begin right after a break
+        clusters, cur = [], []
+        for k in range(n):
+            idx = (start + k) % n
+            cur.append(idx)
+            if not linked[idx]:
+                clusters.append(cur)
+                cur = []
+        if cur:
+            clusters.append(cur)
+        out = []
+        for c in clusters:
+            p = pts[c]
+            span = float(np.hypot(*(p.max(axis=0) - p.min(axis=0))))
+            if span > self.cfg.cluster_max_span_m:
+                continue
+            r_m = max(span / 2.0, 0.2)
+            cx, cy = p.mean(axis=0)
+            # the sensor sees the near side: push the centre away by half the radius
+            ux, uy = cx - px, cy - py
+            norm = math.hypot(ux, uy) or 1.0
+            out.append((cx + ux / norm * r_m * 0.5, cy + uy / norm * r_m * 0.5, r_m))
+        return out
+
+    def _update_tracks(self, scan: Scan, px: float, py: float, now_s: float) -> None:
+        cfg = self.cfg
+        dets = self._clusters(scan, px, py)
+        used = set()
+        for t in self.tracks:
+            dt = now_s - t.last_s
+            pred = (t.x_m + t.vx_mps * dt, t.y_m + t.vy_mps * dt)
+            best, best_d = None, cfg.track_gate_m
+            for k, (x, y, _r) in enumerate(dets):
+                if k in used:
+                    continue
+                d = math.hypot(x - pred[0], y - pred[1])
+                if d < best_d:
+                    best, best_d = k, d
+            if best is None:
+                continue
+            used.add(best)
+            x, y, r = dets[best]
+            if dt > 1e-6:
+                a = 0.35
+                t.vx_mps = (1 - a) * t.vx_mps + a * (x - t.x_m) / dt
+                t.vy_mps = (1 - a) * t.vy_mps + a * (y - t.y_m) / dt
+            t.x_m, t.y_m, t.r_m, t.last_s = x, y, 0.7 * t.r_m + 0.3 * r, now_s
+            t.hits += 1
+        for k, (x, y, r) in enumerate(dets):
+            if k not in used:
+                self.tracks.append(Track(x, y, r, last_s=now_s))
+        self.tracks = [t for t in self.tracks if now_s - t.last_s <= cfg.track_timeout_s]
+
+    def movers(self, now_s: float | None = None) -> list[Track]:
+        """Tracks confirmed as moving (enough hits, speed over `mover_min_speed_mps`)."""
+        return [t for t in self.tracks if t.hits >= self.cfg.mover_min_hits
+                and t.speed_mps >= self.cfg.mover_min_speed_mps]
+
+    # --- what the planner sees -----------------------------------------------------------
+    def occupied(self) -> np.ndarray:
+        """Raw occupancy (static | sensed), no inflation."""
+        return self.static | (self.logodds > self.cfg.l_occupied)
+
+    def planning_grid(self, keep_free_m=()) -> GridMap:
+        """The inflated grid for planning; discs of the inflation radius around the points in
+        `keep_free_m` (the rover, the goal) are carved free unless blocked by the hard grid."""
+        plan = self._static_plan | self._sensed_plan
+        if keep_free_m:
+            hard = self._static_hard | self._sensed_hard
+            carve_r = self.cfg.rover_radius_m + self.cfg.margin_m + self.res
+            for x_m, y_m in keep_free_m:
+                rs, cs = self._window(x_m, y_m, carve_r)
+                dx = self.xs_m[cs][None, :] - x_m
+                dy = self.ys_m[rs][:, None] - y_m
+                disc = np.hypot(dx, dy) <= carve_r
+                sub = plan[rs, cs]
+                sub[disc & ~hard[rs, cs]] = False
+                plan[rs, cs] = sub
+                # the point's own cell is always free for the planner to start from
+                i, j = self._cells_of(x_m, y_m)
+                if 0 <= i < self.shape[1] and 0 <= j < self.shape[0]:
+                    plan[int(j), int(i)] = False
+        return GridMap(plan, self.res, self.origin)
+
+    def hard_grid(self) -> np.ndarray:
+        """Occupancy inflated by the rover radius: a rover centre in a True cell touches."""
+        return self._static_hard | self._sensed_hard
+
+    def route_is_clear(self, points_m, skip_m: float = 0.0) -> bool:
+        """True when the polyline `points_m` (ENU) stays out of the hard grid, sampled every
+        half cell, ignoring its first `skip_m` metres (the rover may stand near a wall)."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        if len(pts) == 0:
+            return False
+        hard = self.hard_grid()
+        samples = [pts[:1]]
+        for a, b in zip(pts[:-1], pts[1:]):
+            n = max(int(math.ceil(np.hypot(*(b - a)) / (self.res * 0.5))), 1)
+            t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+            samples.append(a + (b - a) * t)
+        s = np.vstack(samples)
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(s, axis=0).T))])
+        s = s[along >= skip_m]
+        i, j = self._cells_of(s[:, 0], s[:, 1])
+        on = (i >= 0) & (i < self.shape[1]) & (j >= 0) & (j < self.shape[0])
+        if not on.all():
+            return False
+        return not bool(hard[j, i].any())
+
+    def is_blocked_m(self, x_m: float, y_m: float) -> bool:
+        """True when the ENU point lies in a raw occupied cell (or off the grid)."""
+        i, j = self._cells_of(x_m, y_m)
+        if not (0 <= i < self.shape[1] and 0 <= j < self.shape[0]):
+            return True
+        return bool(self.occupied()[int(j), int(i)])
+
+    def contains_m(self, x_m: float, y_m: float) -> bool:
+        """True when the ENU point lies on the grid."""
+        i, j = self._cells_of(x_m, y_m)
+        return bool(0 <= i < self.shape[1] and 0 <= j < self.shape[0])

@@ -1,0 +1,218 @@
+"""World model from synthetic OBSTACLE_DISTANCE messages (real pymavlink message objects)."""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from companion.config import WorldConfig
+from companion.world_model import (FRAME_BODY_FRD, UINT16_MAX, WorldModel,
+                                   decode_obstacle_distance)
+from planner.grid import GridMap
+
+MAX_CM = 1200
+
+
+def scan_msg(distances, increment_f=5.0, angle_offset=0.0, frame=FRAME_BODY_FRD, increment=0):
+    return mav.MAVLink_obstacle_distance_message(
+        0, mav.MAV_DISTANCE_SENSOR_LASER, list(distances), increment, 20, MAX_CM,
+        increment_f, angle_offset, frame)
+
+
+def ring(default=MAX_CM + 1, **sectors):
+    d = [default] * 72
+    for k, v in sectors.items():
+        d[int(k[1:])] = v
+    return d
+
+
+def model(cfg=WorldConfig()):
+    return WorldModel((-15.0, -15.0), (300, 300), cfg)
+
+
+def test_decode_body_frame_angles():
+    # sector 0 = nose; sector 18 = 90 deg clockwise of the nose (right side)
+    s = decode_obstacle_distance(scan_msg(ring(s0=500, s18=300)), yaw_enu_rad=math.pi / 2)
+    assert len(s.angle_rad) == 72
+    assert s.angle_rad[0] == pytest.approx(math.pi / 2)          # nose north
+    assert s.angle_rad[18] == pytest.approx(0.0, abs=1e-9)        # right side = east
+    assert s.range_m[0] == pytest.approx(5.0)
+    assert not s.nothing[0] and s.nothing[1]
+
+
+def test_decode_north_frame_ignores_yaw():
+    s = decode_obstacle_distance(scan_msg(ring(s0=500), frame=0), yaw_enu_rad=0.3)
+    assert s.angle_rad[0] == pytest.approx(math.pi / 2)
+
+
+def test_decode_increment_and_offset_and_no_data():
+    d = [UINT16_MAX] * 72
+    d[0] = 400
+    d[1] = 800
+    s = decode_obstacle_distance(scan_msg(d, increment_f=0.0, increment=10, angle_offset=-5.0),
+                                 yaw_enu_rad=0.0)
+    # 10 deg sectors: 36 used, the rest ignored; UINT16_MAX skipped
+    assert len(s.angle_rad) == 2
+    assert s.angle_rad[0] == pytest.approx(math.radians(5.0))    # offset -5 deg cw = 5 deg ccw
+    assert s.angle_rad[1] == pytest.approx(math.radians(-5.0))
+    assert s.half_width_rad == pytest.approx(math.radians(5.0))
+
+
+def test_decode_out_of_range_counted_and_close_is_obstacle():
+    s = decode_obstacle_distance(scan_msg(ring(s0=5000, s1=0, s2=10)), yaw_enu_rad=0.0)
+    assert s.bad_readings == 1 and len(s.angle_rad) == 71
+    assert s.close_readings == 2
+    assert s.range_m[0] == pytest.approx(0.2) and not s.nothing[0]
+
+
+def test_decode_rejects_zero_increment():
+    assert decode_obstacle_distance(scan_msg(ring(), increment_f=0.0, increment=0), 0.0) is None
+
+
+def test_hit_lands_in_the_right_enu_cell():
+    wm = model()
+    # rover at origin facing east (ENU yaw 0): nose sector 0 sees 3 m -> obstacle at (3, 0)
+    wm.integrate(scan_msg(ring(s0=300)), 0.0, 0.0, 0.0, now_s=0.0)
+    assert wm.is_blocked_m(3.0, 0.0)
+    # sector 18 (right of an east-facing rover) points south
+    wm2 = model()
+    wm2.integrate(scan_msg(ring(s18=200)), 0.0, 0.0, 0.0, now_s=0.0)
+    assert wm2.is_blocked_m(0.0, -2.0)
+    assert not wm2.is_blocked_m(0.0, 2.0)
+
+
+def test_ray_clearing_removes_moving_obstacle_ghost():
+    wm = model()
+    for k in range(5):
+        wm.integrate(scan_msg(ring(s0=300)), 0.0, 0.0, 0.0, now_s=0.1 * k)
+    assert wm.is_blocked_m(3.0, 0.0)
+    # the obstacle moved away: the wedge now shows nothing within range
+    for k in range(5, 10):
+        wm.integrate(scan_msg(ring()), 0.0, 0.0, 0.0, now_s=0.1 * k)
+    assert not wm.is_blocked_m(3.0, 0.0)
+    assert not wm.occupied().any()
+
+
+def test_reading_behind_obstacle_clears_only_in_front():
+    wm = model()
+    wm.integrate(scan_msg(ring(s0=600)), 0.0, 0.0, 0.0, now_s=0.0)
+    wm.integrate(scan_msg(ring(s0=300)), 0.0, 0.0, 0.0, now_s=0.1)
+    # the farther hit at 6 m lies behind the new one: not seen, not cleared
+    assert wm.is_blocked_m(6.0, 0.0) and wm.is_blocked_m(3.0, 0.0)
+
+
+def test_no_data_sectors_leave_cells_alone():
+    wm = model()
+    wm.integrate(scan_msg(ring(s0=300)), 0.0, 0.0, 0.0, now_s=0.0)
+    wm.integrate(scan_msg(ring(default=UINT16_MAX)), 0.0, 0.0, 0.0, now_s=0.1)
+    assert wm.is_blocked_m(3.0, 0.0)
+
+
+def test_decay_forgets_unseen_cells():
+    cfg = WorldConfig(decay_s=2.0)
+    wm = model(cfg)
+    wm.integrate(scan_msg(ring(s0=300)), 0.0, 0.0, 0.0, now_s=0.0)
+    assert wm.is_blocked_m(3.0, 0.0)
+    # later scans from far away (out of range of that cell) never see it again
+    for k in range(1, 12):
+        wm.integrate(scan_msg(ring(default=UINT16_MAX, s36=MAX_CM + 1)), -14.0, -14.0, 0.0,
+                     now_s=float(k))
+    assert not wm.is_blocked_m(3.0, 0.0)
+
+
+def test_prior_map_and_inflation_budget():
+    # 20 x 20 m prior map at 1 m with a wall gap of 2 m at x in [9, 11)
+    occ = np.zeros((20, 20), dtype=bool)
+    occ[10, :9] = True
+    occ[10, 11:] = True
+    prior = GridMap(occ, resolution=1.0, origin=(0.0, 0.0))
+    cfg = WorldConfig(resolution_m=0.1, rover_radius_m=0.3, margin_m=0.1)
+    wm = WorldModel.around([(0.0, 0.0), (20.0, 20.0)], cfg)
+    wm.add_prior_map(prior)
+    assert wm.is_blocked_m(5.5, 10.5) and not wm.is_blocked_m(10.0, 10.5)
+    g = wm.planning_grid()
+    assert g.is_free(*g.world_to_cell(10.0, 10.5))          # the gap's middle stays free
+    assert not g.is_free(*g.world_to_cell(8.75, 10.5))      # within 0.4 m of the wall: inflated
+    assert wm.route_is_clear([(10.0, 5.0), (10.0, 15.0)])
+    assert not wm.route_is_clear([(5.0, 5.0), (5.0, 15.0)])
+
+
+@pytest.mark.parametrize("offset_m", [0.0, 0.03, 0.05, 0.07])
+def test_minimum_gap_stays_passable(offset_m):
+    # gap of exactly 2 * radius + 0.5 m between two walls, placed at sub-cell offsets
+    cfg = WorldConfig()
+    gap = 2 * cfg.rover_radius_m + 0.5
+    wm = WorldModel((0.0, 0.0), (100, 100), cfg)
+    x0 = 4.0 + offset_m
+    xs = wm.xs_m
+    occ = np.zeros(wm.shape, dtype=bool)
+    occ[:, xs < x0] = True
+    occ[:, xs > x0 + gap] = True
+    wm.add_prior_map(GridMap(occ, cfg.resolution_m, (0.0, 0.0)))
+    g = wm.planning_grid()
+    row = g.occupied[50]
+    assert not row.all(), "a gap of 2r + 0.5 m was closed by the inflation"
+
+
+def test_fence_rasterised():
+    wm = WorldModel((-5.0, -5.0), (300, 300), WorldConfig())
+    wm.add_fence({"inclusion": [[(0, 0), (20, 0), (20, 20), (0, 20)]],
+                  "exclusion": [], "inclusion_circles": [], "exclusion_circles": [(10, 10, 1.0)]})
+    assert wm.is_blocked_m(-1.0, 5.0)        # outside the inclusion polygon
+    assert not wm.is_blocked_m(5.0, 5.0)
+    assert wm.is_blocked_m(10.2, 10.0)       # inside the exclusion circle
+
+
+def circle_ring(cx, cy, r, px=0.0, py=0.0, yaw=0.0):
+    """OBSTACLE_DISTANCE distances for one disc, min range over 11 rays per 5 deg wedge."""
+    d = ring()
+    for s in range(72):
+        best = math.inf
+        for k in np.linspace(-2.5, 2.5, 11):
+            a = yaw - math.radians(5 * s + k)          # body FRD clockwise -> ENU angle
+            ux, uy = math.cos(a), math.sin(a)
+            fx, fy = cx - px, cy - py
+            t = fx * ux + fy * uy
+            h2 = fx * fx + fy * fy - t * t
+            if t > 0 and h2 <= r * r:
+                best = min(best, t - math.sqrt(r * r - h2))
+        if best * 100 <= MAX_CM:
+            d[s] = int(round(best * 100))
+    return d
+
+
+def test_tracker_estimates_mover_velocity():
+    wm = model()
+    # a 0.3 m disc 4 m east of the rover moving north at 0.5 m/s; rover static at the origin
+    for k in range(25):
+        t = 0.1 * k
+        wm.integrate(scan_msg(circle_ring(4.0, -1.0 + 0.5 * t, 0.3)), 0.0, 0.0, 0.0, now_s=t)
+    movers = wm.movers()
+    assert len(movers) == 1
+    m = movers[0]
+    assert m.vy_mps == pytest.approx(0.5, abs=0.25)
+    assert abs(m.vx_mps) < 0.25
+    assert m.x_m == pytest.approx(4.0, abs=0.4)
+    assert m.y_m == pytest.approx(0.2, abs=0.4)
+
+
+def test_moving_disc_leaves_no_ghost():
+    wm = model()
+    for k in range(40):
+        t = 0.1 * k
+        wm.integrate(scan_msg(circle_ring(3.0, -2.0 + 0.5 * t, 0.3)), 0.0, 0.0, 0.0, now_s=t)
+    occ = wm.occupied()
+    ys = wm.ys_m[np.nonzero(occ)[0]]
+    # only cells near the disc's last position (y = -0.05) may stay blocked
+    assert ys.size > 0 and ys.min() > -0.05 - 0.6
+
+
+def test_static_wall_is_not_a_mover():
+    wm = model()
+    d = ring()
+    for s in range(-8, 9):     # a wall 3 m east spanning +-40 deg
+        d[s % 72] = int(round(300 / math.cos(math.radians(5 * s))))
+    for k in range(10):
+        wm.integrate(scan_msg(d), 0.0, 0.0, 0.0, now_s=0.1 * k)
+    assert wm.movers() == []
