@@ -2,7 +2,7 @@
 side by side in one run on this machine.
 
 Claims checked (paper figure -> ours):
-* Table 1 (Fig. 12 map): improved A* 0.437 s vs traditional A* 0.639 s, -31.6 %.
+* Table 1 (Fig. 12(a) and 12(b) maps, each timed): improved A* 0.437 s vs traditional A* 0.639 s, -31.6 %.
 * Table 2 (Fig. 13 map): improved A* 0.437 s vs bidirectional A* 0.542 s, -19.4 %. (The paper's
   Table 2 swaps its row labels and prints 0.437 as the bidirectional average; the text and the
   row's own values give 0.542.)
@@ -19,16 +19,16 @@ shown beside the paper's and the output says where ours does not go the same way
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
+import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from planner import plan
+from rover_planner import benchutil
 
 _LOG = logging.getLogger(__name__)
 
@@ -68,17 +68,19 @@ class NodeClaim:
 
 
 TIME_CLAIMS = (
-    TimeClaim("table1", "Table 1: traditional vs improved A* (Fig. 12 map)", "fig12",
-              "improved-astar", "astar", 0.437, 0.639, -31.6),
-    TimeClaim("table2", "Table 2: bidirectional vs improved A* (Fig. 13 map)", "fig13",
+    TimeClaim("table1-a", "Table 1: traditional vs improved A* (Fig. 12(a) map)",
+              "paper-fig12a", "improved-astar", "astar", 0.437, 0.639, -31.6),
+    TimeClaim("table1-b", "Table 1: traditional vs improved A* (Fig. 12(b) map)",
+              "paper-fig12b", "improved-astar", "astar", 0.437, 0.639, -31.6),
+    TimeClaim("table2", "Table 2: bidirectional vs improved A* (Fig. 13 map)", "paper-fig13",
               "improved-astar", "bidirectional-astar", 0.437, 0.542, -19.4),
-    TimeClaim("table3-rrt", "Table 3: fused vs RRT (Fig. 18 map)", "fig18", "fused", "rrt",
+    TimeClaim("table3-rrt", "Table 3: fused vs RRT (Fig. 18 map)", "paper-fig18", "fused", "rrt",
               0.857, 3.124, -72.6),
-    TimeClaim("table3-aco", "Table 3: fused vs ant colony (Fig. 18 map)", "fig18", "fused", "aco",
-              0.857, 2.049, -58.2),
+    TimeClaim("table3-aco", "Table 3: fused vs ant colony (Fig. 18 map)", "paper-fig18", "fused",
+              "aco", 0.857, 2.049, -58.2),
 )
 NODE_CLAIM = NodeClaim("fig11-nodes", "Fig. 11: nodes computed, traditional vs improved A*",
-                       "fig11", "improved-astar", "astar", 83, 106, -21.7)
+                       "paper-fig11", "improved-astar", "astar", 83, 106, -21.7)
 
 
 @dataclass
@@ -95,12 +97,12 @@ class Measurement:
     @property
     def median_s(self) -> float:
         """Median wall time of a `plan` call, seconds."""
-        return float(np.median(self.times_s))
+        return benchutil.median(self.times_s)
 
     @property
     def p95_s(self) -> float:
         """95th percentile of the wall time, seconds."""
-        return float(np.percentile(self.times_s, 95))
+        return benchutil.p95(self.times_s)
 
     @property
     def found_rate(self) -> float:
@@ -117,12 +119,6 @@ class Measurement:
         """Median path length in cells over the runs that found one."""
         ok = [v for v, f in zip(self.lengths, self.found) if f]
         return float(np.median(ok)) if ok else None
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of `bench paper` (when the suite is wired as its own parser)."""
-    parser.add_argument("--runs", type=int, default=30, help="timed runs per algorithm (default 30)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
 
 
 def _measure(scenario_name: str, algorithm: str, runs: int, advance) -> Measurement:
@@ -147,23 +143,47 @@ def _pct(ratio: float) -> float:
     return (ratio - 1.0) * 100.0
 
 
-def _time_reason(claim: TimeClaim, subj: Measurement, peer: Measurement) -> str:
+def _contour_map_s(scenario_name: str, runs: int) -> float:
+    """Median time (s) of building the contour map improved A* builds on every call."""
+    from planner.contour import contour_map
+    from planner.improved_astar import ImprovedAStarParams
+    from planner.scenarios import SCENARIOS
+
+    occ = SCENARIOS[scenario_name].grid.occupied
+    radius = ImprovedAStarParams().influence_radius
+    contour_map(occ, radius)
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        contour_map(occ, radius)
+        times.append(time.perf_counter() - t0)
+    return benchutil.median(times)
+
+
+def _time_reason(claim: TimeClaim, subj: Measurement, peer: Measurement,
+                 contour_s: float | None) -> str:
     """Why our run does not go the paper's way, from what was measured."""
     if claim.subject == "improved-astar":
-        return (f"improved A* computed {subj.computed_median:.0f} nodes vs {claim.peer}'s "
-                f"{peer.computed_median:.0f}; it also looks up contour heights and screens "
-                f"children by height, so per node it costs more; on a 20x20 map both run in "
-                f"tens of microseconds, where that overhead decides, not node counts")
-    return (f"the fused planner runs improved A*, then the improved APF over every interval "
-            f"point and a least-squares fit; our {claim.peer} is compiled (numba) and on a 20x20 "
-            f"map finishes after {peer.computed_median:.0f} {'samples' if claim.peer == 'rrt' else 'evaluations'}, "
-            f"so the baseline is not the slow MATLAB loop the paper timed")
+        per_s = subj.median_s / max(subj.computed_median, 1.0)
+        per_p = peer.median_s / max(peer.computed_median, 1.0)
+        text = (f"improved A* computed fewer nodes ({subj.computed_median:.0f} vs "
+                f"{peer.computed_median:.0f}) but each cost more ({per_s * 1e6:.2f} us vs "
+                f"{per_p * 1e6:.2f} us per node computed)")
+        if contour_s is not None:
+            text += (f"; it builds the contour map (two distance transforms) on every call, "
+                     f"{contour_s * 1e3:.3f} ms here, which alone is "
+                     f"{contour_s / peer.median_s * 100:.0f} % of {claim.peer}'s whole call")
+        return text + ("; in the paper's MATLAB timing the node count dominated, compiled "
+                       "searches on a 20x20 map are dominated by fixed per-call costs")
+    what = "samples" if claim.peer == "rrt" else "neighbour evaluations"
+    return (f"the fused planner runs improved A*, then the improved APF between interval "
+            f"points and a least-squares fit; our {claim.peer} is compiled (numba) and on this "
+            f"20x20 map needs only {peer.computed_median:.0f} {what}, so it is not the slow "
+            f"interpreted loop the paper timed")
 
 
 def collect(runs: int, progress=None) -> dict:
     """Measure every claim; return the bench JSON object ({"schema", "machine", "date", "rows"})."""
-    from rover_planner import benchutil
-
     pairs: list[tuple[str, str]] = []
     for c in (*TIME_CLAIMS, NODE_CLAIM):
         for alg in (c.peer, c.subject):
@@ -173,6 +193,8 @@ def collect(runs: int, progress=None) -> dict:
     for scen, alg in pairs:
         advance = (lambda: None) if progress is None else progress(f"{scen} {alg}", runs)
         measured[(scen, alg)] = _measure(scen, alg, runs, advance)
+    contour_s = {scen: _contour_map_s(scen, runs) for scen, alg in pairs
+                 if alg == "improved-astar"}
 
     rows = []
     for c in TIME_CLAIMS:
@@ -186,7 +208,11 @@ def collect(runs: int, progress=None) -> dict:
                 ok = ratio < 1.0
                 row.update(peer=c.peer, ratio_to_peer=ratio, paper_ratio_to_peer=paper_ratio,
                            change_pct=_pct(ratio), paper_change_pct=c.paper_change_pct,
-                           reproduced=ok, reason=None if ok else _time_reason(c, subj, peer))
+                           reproduced=ok,
+                           reason=None if ok else _time_reason(c, subj, peer,
+                                                               contour_s.get(c.scenario)))
+                if c.scenario in contour_s and c.subject == "improved-astar":
+                    row["contour_map_s"] = contour_s[c.scenario]
             else:
                 row.update(peer=None, ratio_to_peer=None)
             target = TARGETS_S.get(m.algorithm)
@@ -229,7 +255,7 @@ def _ms(v: float | None) -> str:
 
 
 def _ratio(v: float | None) -> str:
-    return "-" if v is None else f"{v:.3f} ({_pct(v):+.1f} %)"
+    return "-" if v is None else f"{v:.2f} ({_pct(v):+.1f} %)"
 
 
 def render(obj: dict, console) -> None:
@@ -245,8 +271,8 @@ def render(obj: dict, console) -> None:
     for key, rows in by_claim.items():
         t = Table(title=titles[key], title_justify="left")
         nodes = key == NODE_CLAIM.key
-        for col in ("algorithm", "paper", "ours median", "ours p95", "ours/paper",
-                    "found", "nodes computed", "ours vs peer", "paper vs peer"):
+        for col in ("algorithm", "paper", "median", "p95", "ours/paper", "found", "nodes",
+                    "vs peer: ours", "paper"):
             t.add_column(col, justify="left" if col == "algorithm" else "right")
         for r in rows:
             if nodes:
@@ -285,7 +311,6 @@ def render(obj: dict, console) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the suite (`args.runs`, `args.json`); print the tables; 0 on success, 2 on bad input."""
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     from rover_planner.cli import CliError
 
@@ -294,16 +319,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--runs must be >= 1, got {runs}")
     json_path = getattr(args, "json", None)
     console = Console(stderr=True)
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  console=console, transient=True) as bar:
+    with benchutil.progress(console) as bar:
         def progress(label: str, total: int):
             task = bar.add_task(label, total=total)
             return lambda: bar.advance(task)
 
         obj = collect(runs, progress)
-    render(obj, Console())
+    render(obj, Console(width=None if sys.stdout.isatty() else 120))
     if json_path is not None:
-        Path(json_path).write_text(json.dumps(obj, indent=1, allow_nan=False) + "\n")
+        benchutil.write_json(json_path, obj)
     if not all(math.isfinite(r["median_s"]) for r in obj["rows"]):
         _LOG.warning("some timings are not finite")
     return 0

@@ -81,6 +81,12 @@ def _draw_obstacles(ax, obstacles, label: str = "dynamic obstacles") -> None:
                             lw=0.8, zorder=3, label=label if k == 0 else None))
 
 
+def _legend(ax) -> None:
+    """Legend under the axes, so it never hides the goal or the path."""
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7,
+              frameon=False)
+
+
 def _save(fig, out_dir: Path, stem: str) -> Path:
     path = out_dir / f"{stem}.png"
     fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -99,7 +105,7 @@ def _compare(out_dir: Path, stem: str, suptitle: str, scenario, panels) -> Path:
         _draw_map(ax, scenario.grid, title)
         _draw_path(ax, r, label, _COLOURS.get(algorithm, "tab:blue"))
         _draw_ends(ax, scenario.start, scenario.goal)
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
+        _legend(ax)
     fig.suptitle(suptitle, fontsize=11)
     return _save(fig, out_dir, stem)
 
@@ -109,23 +115,32 @@ def fig02(out_dir: Path) -> Path:
     from planner.contour import contour_map
 
     plt = _pyplot()
-    sc = _scenario("fig9")
+    sc = _scenario("paper-fig9")
     grid = sc.grid
     height = contour_map(grid.occupied)
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.6))
     _draw_map(a, grid, "(a) traditional grid map (0 free, 1 obstacle)")
-    a.plot([], [], marker="s", color="0.15", ls="none", label="obstacle cell")
-    a.legend(loc="lower right", fontsize=7)
+    a.plot([], [], marker="s", color="0.15", ls="none", label="obstacle cell (1)")
+    a.plot([], [], marker="s", color="white", mec="0.6", ls="none", label="free cell (0)")
+    _legend(a)
     w, h = grid.width, grid.height
     im = b.imshow(height, origin="lower", cmap="terrain_r", extent=(-0.5, w - 0.5, -0.5, h - 0.5),
                   interpolation="nearest")
-    b.contour(np.arange(w), np.arange(h), height, levels=[2.5, 5.0, 7.5, 10.0], colors="k",
-              linewidths=0.5)
+    cs = b.contour(np.arange(w), np.arange(h), height, levels=[2.5, 5.0, 7.5, 10.0], colors="k",
+                   linewidths=0.5)
+    b.clabel(cs, fontsize=6, fmt="%g")
+    for (j, i), v in np.ndenumerate(height):
+        if v > 0:
+            b.text(i, j, f"{v:.0f}", ha="center", va="center", fontsize=4.5, color="k")
+    b.set_xticks(range(0, w, 2))
+    b.set_yticks(range(0, h, 2))
     b.set_aspect("equal")
     b.set_xlabel("x (cells)")
     b.set_ylabel("y (cells)")
-    b.set_title("(b) contour grid map (height 10 on obstacle boundaries)", fontsize=9)
-    fig.colorbar(im, ax=b, label="contour height")
+    b.set_title("(b) contour grid map (10 on obstacle boundaries)", fontsize=9)
+    b.plot([], [], color="k", lw=0.5, label="height contours 2.5, 5, 7.5, 10")
+    _legend(b)
+    fig.colorbar(im, ax=b, label="contour height", shrink=0.85)
     fig.suptitle("Fig. 2: traditional raster map vs contour raster map", fontsize=11)
     return _save(fig, out_dir, "fig02")
 
@@ -133,7 +148,7 @@ def fig02(out_dir: Path) -> Path:
 def fig10(out_dir: Path) -> Path:
     """Fig. 10: traditional vs improved A*, lower-left start to upper-right goal."""
     return _compare(out_dir, "fig10", "Fig. 10: traditional vs improved A* (lower left to upper right)",
-                    _scenario("fig10"),
+                    _scenario("paper-fig10"),
                     [("astar", "(a) traditional A*", {}), ("improved-astar", "(b) improved A*", {})])
 
 
@@ -142,14 +157,14 @@ def fig11(out_dir: Path) -> Path:
     return _compare(out_dir, "fig11",
                     "Fig. 11: traditional vs improved A* (upper left to lower right; "
                     "paper: 106 vs 83 nodes computed)",
-                    _scenario("fig11"),
+                    _scenario("paper-fig11"),
                     [("astar", "(a) traditional A*", {}), ("improved-astar", "(b) improved A*", {})])
 
 
 def fig13(out_dir: Path) -> Path:
     """Fig. 13: bidirectional A* vs improved A*."""
     return _compare(out_dir, "fig13", "Fig. 13: bidirectional A* vs improved A*",
-                    _scenario("fig13"),
+                    _scenario("paper-fig13"),
                     [("bidirectional-astar", "(a) bidirectional A*", {}),
                      ("improved-astar", "(b) improved A*", {})])
 
@@ -168,7 +183,7 @@ def fig14_15(out_dir: Path) -> Path:
     """Figs. 14/15: traditional APF stalls at the goal ringed by four obstacles; improved APF
     (with the range judgment near the goal) reaches it."""
     plt = _pyplot()
-    sc = _scenario("fig14")
+    sc = _scenario("paper-fig14")
     fig, axes = plt.subplots(1, 2, figsize=(9.4, 4.9))
     for ax, algorithm, label in zip(axes, ("apf", "improved-apf"),
                                     ("Fig. 14: traditional APF", "Fig. 15: improved APF")):
@@ -189,7 +204,7 @@ def fig14_15(out_dir: Path) -> Path:
             else:
                 ax.plot([], [], color="tab:gray", ls="--", label="APF: no path")
         _draw_ends(ax, sc.start, sc.goal)
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
+        _legend(ax)
     fig.suptitle("Figs. 14/15: obstacles at (16,19), (16,17), (18,17), (18,19) around the goal "
                  "(17,18)", fontsize=10)
     return _save(fig, out_dir, "fig14_15")
@@ -205,7 +220,7 @@ def _random_obstacles(sc, count: int = 20, seed: int = 7) -> list:
 def fig17(out_dir: Path) -> Path:
     """Fig. 17: the fused planner among 20 random dynamic obstacles (yellow circles)."""
     plt = _pyplot()
-    sc = _scenario("fig17") if _has_scenario("fig17") else _scenario("fig9")
+    sc = _scenario("paper-fig14")
     obstacles = _random_obstacles(sc)
     fig, axes = plt.subplots(1, 2, figsize=(9.4, 4.9))
     r0 = plan(sc.grid, sc.start, sc.goal, algorithm="fused")
@@ -219,7 +234,7 @@ def fig17(out_dir: Path) -> Path:
     _draw_path(axes[1], r1, "fused path avoiding them", "tab:green")
     _draw_ends(axes[1], sc.start, sc.goal)
     for ax in axes:
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
+        _legend(ax)
     fig.suptitle("Fig. 17: path planning with dynamic obstacles", fontsize=11)
     return _save(fig, out_dir, "fig17")
 
@@ -227,16 +242,10 @@ def fig17(out_dir: Path) -> Path:
 def fig18(out_dir: Path) -> Path:
     """Fig. 18: the fused planner vs RRT vs ant colony on the Fig. 18 map."""
     return _compare(out_dir, "fig18", "Fig. 18: fused planner vs RRT vs ant colony",
-                    _scenario("fig18"),
+                    _scenario("paper-fig18"),
                     [("fused", "(a) fused (improved A* + improved APF + fit)", {}),
                      ("rrt", "(b) RRT (seed 0)", {"seed": 0}),
                      ("aco", "(c) ant colony (seed 0)", {"seed": 0})])
-
-
-def _has_scenario(name: str) -> bool:
-    from planner.scenarios import SCENARIOS
-
-    return name in SCENARIOS
 
 
 FIGURES: dict[str, Callable[[Path], Path]] = {
