@@ -318,7 +318,13 @@ def _run_live(session, args, stop: threading.Event) -> int:
         for (sysid, leaf), obj in query_latest(session, f"{sel}/planner/**").items():
             view.update(sysid, leaf, obj)
         period_s = 1.0 / max(args.refresh_hz, 0.1)
-        with Live(_renderable(view, args.rover, time.time()), console=Console(),
+        console = Console()
+        if not console.is_terminal:   # piped: one frame per refresh, nothing redrawn in place
+            while not stop.wait(period_s):
+                console.print(_renderable(view, args.rover, time.time()))
+                console.file.flush()
+            return 0
+        with Live(_renderable(view, args.rover, time.time()), console=console,
                   refresh_per_second=max(args.refresh_hz, 0.1), screen=False) as live:
             while not stop.wait(period_s):
                 live.update(_renderable(view, args.rover, time.time()))

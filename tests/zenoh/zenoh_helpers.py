@@ -41,3 +41,70 @@ class Collector:
     def by_key(self, key):
         with self.lock:
             return [p for k, p in self.items if k == key]
+
+
+class Proc:
+    """A subprocess whose stdout lines are read on a thread; stopped with SIGTERM on exit."""
+
+    def __init__(self, argv, env=None):
+        import queue
+        import subprocess
+
+        self.lines = queue.Queue()
+        self.seen = []
+        self.p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                  env=env)
+        self._t = threading.Thread(target=self._pump, daemon=True)
+        self._t.start()
+
+    def _pump(self):
+        for line in self.p.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def wait_line(self, prefix, timeout_s=20.0):
+        """The first stdout line starting with `prefix`; fails the test after `timeout_s`."""
+        import queue
+
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                pytest.fail(f"no line {prefix!r} within {timeout_s} s; saw {self.seen}, "
+                            f"exit code {self.p.poll()}")
+            try:
+                line = self.lines.get(timeout=min(left, 0.5))
+            except queue.Empty:
+                continue
+            self.seen.append(line)
+            if line.startswith(prefix):
+                return line
+
+    def stop(self, timeout_s=10.0):
+        """SIGTERM, wait (then kill); returns the exit code."""
+        import subprocess
+
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait(timeout_s)
+        return self.p.returncode
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+        if self.p.stdout:
+            self.p.stdout.close()
+        if self.p.stderr:
+            self.p.stderr.close()
+
+
+def rover_planner(*args):
+    """argv running the `rover-planner` CLI with this interpreter."""
+    import sys
+
+    return [sys.executable, "-m", "rover_planner", *args]
