@@ -76,8 +76,9 @@ class APFParams:
 
 
 @njit(cache=True)
-def field_forces(occ, obs, px, py, tx, ty, k_att, k_rep, p0, robot_r):
-    """Attraction and summed repulsion at (px, py) for target (tx, ty).
+def field_forces(occ, obs, px, py, tx, ty, k_att, k_rep, p0, p0_dyn, robot_r):
+    """Attraction and summed repulsion at (px, py) for target (tx, ty); blocked cells repel
+    within `p0`, dynamic circles within `p0_dyn` (cells, edge to edge).
 
     Returns (fax, fay, frx, fry, dmin): the forces of eq. 4 and eq. 6 and the smallest
     distance from the robot's edge to an obstacle's edge (<= 0 means contact). The map
@@ -118,8 +119,8 @@ def field_forces(occ, obs, px, py, tx, ty, k_att, k_rep, p0, robot_r):
         d = dc - obs[m, 2] - robot_r
         if d < dmin:
             dmin = d
-        if d <= p0 and d > 1e-9 and dc > 1e-12:
-            mag = k_rep * (1.0 / d - 1.0 / p0) / (d * d)
+        if d <= p0_dyn and d > 1e-9 and dc > 1e-12:
+            mag = k_rep * (1.0 / d - 1.0 / p0_dyn) / (d * d)
             frx += mag * vx / dc
             fry += mag * vy / dc
     return fax, fay, frx, fry, dmin
@@ -141,7 +142,7 @@ def traditional_kernel(occ, obs, sx, sy, gx, gy, k_att, k_rep, p0, robot_r, step
             out[n, 1] = gy
             return out, n + 1, REACHED, it
         fax, fay, frx, fry, dmin = field_forces(occ, obs, px, py, gx, gy, k_att, k_rep, p0,
-                                                robot_r)
+                                                p0, robot_r)
         fx = fax + frx
         fy = fay + fry
         f = math.hypot(fx, fy)
@@ -152,7 +153,7 @@ def traditional_kernel(occ, obs, sx, sy, gx, gy, k_att, k_rep, p0, robot_r, step
         out[n, 0] = px
         out[n, 1] = py
         n += 1
-        _, _, _, _, dmin = field_forces(occ, obs, px, py, gx, gy, k_att, k_rep, p0, robot_r)
+        _, _, _, _, dmin = field_forces(occ, obs, px, py, gx, gy, k_att, k_rep, p0, p0, robot_r)
         if dmin <= 0.0:
             return out, n, COLLISION, it + 1
     if math.hypot(gx - px, gy - py) <= goal_tol:
