@@ -103,7 +103,7 @@ def _compare(out_dir: Path, stem: str, suptitle: str, scenario, panels) -> Path:
         title = (f"{label}\nlength {r.length:.2f} cells, nodes computed {r.computed}"
                  if r.found else f"{label}\nno path ({r.info.get('reason', 'not found')})")
         _draw_map(ax, scenario.grid, title)
-        _draw_path(ax, r, label, _COLOURS.get(algorithm, "tab:blue"))
+        _draw_path(ax, r, label.split(") ", 1)[-1], _COLOURS.get(algorithm, "tab:blue"))
         _draw_ends(ax, scenario.start, scenario.goal)
         _legend(ax)
     fig.suptitle(suptitle, fontsize=11)
@@ -113,11 +113,13 @@ def _compare(out_dir: Path, stem: str, suptitle: str, scenario, panels) -> Path:
 def fig02(out_dir: Path) -> Path:
     """Fig. 2: the binary occupancy grid beside the contour height map of the Fig. 9 map."""
     from planner.contour import contour_map
+    from planner.improved_astar import ImprovedAStarParams
 
     plt = _pyplot()
     sc = _scenario("paper-fig9")
     grid = sc.grid
-    height = contour_map(grid.occupied)
+    radius = ImprovedAStarParams().influence_radius
+    height = contour_map(grid.occupied, radius)
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.6))
     _draw_map(a, grid, "(a) traditional grid map (0 free, 1 obstacle)")
     a.plot([], [], marker="s", color="0.15", ls="none", label="obstacle cell (1)")
@@ -126,19 +128,20 @@ def fig02(out_dir: Path) -> Path:
     w, h = grid.width, grid.height
     im = b.imshow(height, origin="lower", cmap="terrain_r", extent=(-0.5, w - 0.5, -0.5, h - 0.5),
                   interpolation="nearest")
-    cs = b.contour(np.arange(w), np.arange(h), height, levels=[2.5, 5.0, 7.5, 10.0], colors="k",
+    b.contour(np.arange(w), np.arange(h), height, levels=[2.5, 5.0, 7.5], colors="k",
                    linewidths=0.5)
-    b.clabel(cs, fontsize=6, fmt="%g")
     for (j, i), v in np.ndenumerate(height):
         if v > 0:
-            b.text(i, j, f"{v:.0f}", ha="center", va="center", fontsize=4.5, color="k")
+            b.text(i, j, f"{v:.0f}", ha="center", va="center", fontsize=5,
+                   color="white" if v >= 8 else "k")
     b.set_xticks(range(0, w, 2))
     b.set_yticks(range(0, h, 2))
     b.set_aspect("equal")
     b.set_xlabel("x (cells)")
     b.set_ylabel("y (cells)")
-    b.set_title("(b) contour grid map (10 on obstacle boundaries)", fontsize=9)
-    b.plot([], [], color="k", lw=0.5, label="height contours 2.5, 5, 7.5, 10")
+    b.set_title(f"(b) contour grid map (10 on obstacle boundaries, radius {radius:g})",
+                fontsize=9)
+    b.plot([], [], color="k", lw=0.5, label="height contours 2.5, 5, 7.5")
     _legend(b)
     fig.colorbar(im, ax=b, label="contour height", shrink=0.85)
     fig.suptitle("Fig. 2: traditional raster map vs contour raster map", fontsize=11)
