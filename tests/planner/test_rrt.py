@@ -2,9 +2,11 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner import GridMap, plan
-from planner.astar import grid_path_valid
+from planner.astar import grid_path_valid, solve_astar
 from planner.rrt import RRTParams, densify, segment_walk
 
 
@@ -96,3 +98,20 @@ def test_success_rate_on_every_paper_map(paper_cases):
                 assert tuple(r.path[0]) == start and tuple(r.path[-1]) == goal
                 assert r.length >= np.hypot(goal[0] - start[0], goal[1] - start[1]) - 1e-9
         assert found >= 48, f"{name}: RRT found {found}/50"
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.4))
+def test_random_maps_give_valid_paths_or_found_false(map_seed, density):
+    rng = np.random.default_rng(map_seed)
+    occ = rng.random((12, 15)) < density
+    occ[0, 0] = occ[11, 14] = False
+    grid = GridMap(occ)
+    r = plan(grid, (0, 0), (14, 11), algorithm="rrt", seed=map_seed,
+             params=RRTParams(max_iterations=3000))
+    exists = solve_astar(grid, (0, 0), (14, 11), obstacles=[], seed=None, should_stop=None,
+                         max_expansions=None, params=None).found
+    if r.found:
+        assert exists and grid_path_valid(grid, r.path)
+    else:
+        assert len(r.path) == 0
