@@ -225,7 +225,7 @@ class ZenohBus:
                 log.exception("goal callback failed")
 
     def on_peer_obstacles(self, callback: Callable[[dict], None]) -> None:
-        """Call `callback(payload: dict)` for each valid `rover/*/planner/obstacles` of OTHER sysids.
+        """Call `callback(payload)` for each valid `rover/*/planner/obstacles` of OTHER sysids.
 
         The payload is as `bus_payloads.obstacles_payload` built it (feed it to
         `companion.shared_obstacles.SharedObstacles.ingest`); bad payloads are logged and

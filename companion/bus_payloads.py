@@ -224,7 +224,8 @@ def decode_map(obj: dict) -> tuple[np.ndarray, float, tuple[float, float]]:
         raise PayloadError(f"bad map payload: {exc}") from None
     n = width * height
     if width <= 0 or height <= 0 or len(raw) != (n + 7) // 8:
-        raise PayloadError(f"map data holds {len(raw)} bytes, {width}x{height} needs {(n + 7) // 8}")
+        raise PayloadError(f"map data holds {len(raw)} bytes, "
+                           f"{width}x{height} needs {(n + 7) // 8}")
     bits = np.unpackbits(np.frombuffer(raw, dtype=np.uint8), count=n, bitorder="big")
     return bits.reshape(height, width).astype(bool), resolution, origin
 
@@ -310,7 +311,8 @@ def parse_goal(payload: bytes | str, home_latlon=None, max_range_m: float = 100_
         raise PayloadError("lat/lon goal but the home position is not known yet")
     (x_m, y_m), = latlon_to_enu([[lat, lon]], home_latlon)
     if math.hypot(x_m, y_m) > max_range_m:
-        raise PayloadError(f"goal is {math.hypot(x_m, y_m):.0f} m from home (max {max_range_m:.0f})")
+        raise PayloadError(f"goal is {math.hypot(x_m, y_m):.0f} m from home "
+                           f"(max {max_range_m:.0f})")
     return Goal(x_m, y_m, lat, lon)
 
 

@@ -24,7 +24,8 @@ log = logging.getLogger(__name__)
 def add_arguments(parser) -> None:
     """Arguments of `rover-planner router`."""
     parser.add_argument("--listen", action="append", metavar="EP", default=None,
-                        help=f"endpoint to listen on, repeatable (default {DEFAULT_ROUTER_ENDPOINT})")
+                        help=f"endpoint to listen on, repeatable "
+                             f"(default {DEFAULT_ROUTER_ENDPOINT})")
     parser.add_argument("--connect", action="append", metavar="EP", default=None,
                         help="another router to connect to, repeatable (none by default)")
 
