@@ -82,8 +82,18 @@ def grid_path_valid(grid: GridMap, path) -> bool:
 
 def padded_free(occupied: np.ndarray) -> tuple[np.ndarray, int]:
     """Flattened uint8 free mask with a one-cell blocked border, and its padded width."""
-    free = np.pad(~np.asarray(occupied, dtype=bool), 1, constant_values=False)
-    return np.ascontiguousarray(free).view(np.uint8).ravel(), free.shape[1]
+    occ = np.asarray(occupied, dtype=bool)
+    free = np.zeros((occ.shape[0] + 2, occ.shape[1] + 2), dtype=np.uint8)
+    np.logical_not(occ, out=free[1:-1, 1:-1].view(bool))
+    return free.ravel(), free.shape[1]
+
+
+def padded_values(values) -> np.ndarray:
+    """Flattened float copy of a [row, col] array with a one-cell border of zeros."""
+    v = np.asarray(values, dtype=float)
+    out = np.zeros((v.shape[0] + 2, v.shape[1] + 2))
+    out[1:-1, 1:-1] = v
+    return out.ravel()
 
 
 def padded_index(x: int, y: int, wp: int) -> int:
@@ -91,17 +101,20 @@ def padded_index(x: int, y: int, wp: int) -> int:
     return (y + 1) * wp + (x + 1)
 
 
-def neighbour_tables(wp: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+@njit(cache=True)
+def neighbour_tables(wp):
     """Offsets of the 8 moves in a padded flat grid of width `wp`: (move, corner a, corner b, cost).
 
-    Moves 0-3 are orthogonal (corner offsets unused), 4-7 diagonal.
+    Moves 0-3 are orthogonal (corner offsets unused), 4-7 diagonal; corner a is the horizontal
+    and corner b the vertical cell a diagonal must not cut.
     """
-    dxs = np.array([1, -1, 0, 0, 1, 1, -1, -1])
-    dys = np.array([0, 0, 1, -1, 1, -1, 1, -1])
-    off = (dys * wp + dxs).astype(np.int64)
-    ca = dxs.astype(np.int64)          # the horizontal corner cell
-    cb = (dys * wp).astype(np.int64)   # the vertical corner cell
-    cost = np.where((dxs != 0) & (dys != 0), SQRT2, 1.0)
+    dxs = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
+    dys = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
+    off = dys * wp + dxs
+    ca = dxs.copy()
+    cb = dys * wp
+    cost = np.ones(8)
+    cost[4:] = 1.4142135623730951
     return off, ca, cb, cost
 
 
@@ -172,7 +185,7 @@ def _heuristic(v, wp, gx, gy, octile):
 
 @njit(cache=True)
 def search_kernel(free, wp, goal, octile, weighted, height, weight,
-                  off, ca, cb, cost, g, parent, closed, hf, hg, hv, state, budget):
+                  g, parent, closed, hf, hg, hv, state, budget):
     """Run up to `budget` A* expansions.
 
     Returns 0 (budget used), 1 (goal closed), 2 (open list empty), 3 (heap full: grow, resume).
@@ -180,6 +193,7 @@ def search_kernel(free, wp, goal, octile, weighted, height, weight,
     g is stale, is skipped when popped). `state` = [heap size, expanded, computed].
     When `weighted`, a move u->v costs step * (1 + weight * (height[u] + height[v]) / 20).
     """
+    off, ca, cb, cost = neighbour_tables(wp)
     gx = goal % wp
     gy = goal // wp
     n = state[0]
@@ -259,7 +273,7 @@ class SearchState:
         self.g = np.full(n_cells, np.inf)
         self.parent = np.empty(n_cells, dtype=np.int32)
         self.closed = np.zeros(n_cells, dtype=np.uint8)
-        cap = max(1024, n_cells // 8)
+        cap = max(256, n_cells // 8)
         self.hf = np.empty(cap)
         self.hg = np.empty(cap)
         self.hv = np.empty(cap, dtype=np.int32)
@@ -287,15 +301,13 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     octile = heuristic == "octile"
     st = SearchState(free.size, s, _heuristic(s, wp, t % wp, t // wp, octile))
     weighted = height is not None
-    h_flat = (np.pad(np.asarray(height, dtype=float), 1).ravel() if weighted
-              else np.zeros(1))
-    off, ca, cb, cost = neighbour_tables(wp)
+    h_flat = padded_values(height) if weighted else np.zeros(1)
     remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])
         status = search_kernel(free, wp, t, octile, weighted, h_flat, float(weight),
-                               off, ca, cb, cost, st.g, st.parent, st.closed,
+                               st.g, st.parent, st.closed,
                                st.hf, st.hg, st.hv, st.state, chunk)
         expanded, computed = int(st.state[1]), int(st.state[2])
         if status == 1:

@@ -48,12 +48,13 @@ def _clean_top(hf, hg, hv, n, g, closed):
 
 
 @njit(cache=True)
-def bidir_kernel(free, wp, start, goal, octile, off, ca, cb, cost,
+def bidir_kernel(free, wp, start, goal, octile,
                  gf, pf, cf, hff, hgf, hvf, gb, pb, cb_, hfb, hgb, hvb, state, mu_arr, budget):
     """Up to `budget` expansions; state = [n_fwd, n_bwd, expanded, computed, meet].
 
     Returns 0 (budget used), 1 (done: mu optimal, or inf when no path), 3 (heap full).
     """
+    off, ca, cb, cost = neighbour_tables(wp)
     sx = start % wp
     sy = start // wp
     tx = goal % wp
@@ -142,7 +143,7 @@ class _Side:
         self.parent = np.empty(n_cells, dtype=np.int32)
         self.parent[root] = root
         self.closed = np.zeros(n_cells, dtype=np.uint8)
-        cap = max(1024, n_cells // 16)
+        cap = max(256, n_cells // 16)
         self.hf, self.hg = np.empty(cap), np.empty(cap)
         self.hv = np.empty(cap, dtype=np.int32)
         self.hf[0], self.hg[0], self.hv[0] = f_root, 0.0, root
@@ -177,12 +178,11 @@ def solve_bidirectional_astar(grid: GridMap, start, goal, *, obstacles=(), seed=
     fw, bw = _Side(free.size, s, h0), _Side(free.size, t, h0)
     state = np.array([1, 1, 0, 2, -1], dtype=np.int64)
     mu = np.array([np.inf])
-    off, ca, cb, cost = neighbour_tables(wp)
     remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(state[2])
-        status = bidir_kernel(free, wp, s, t, octile, off, ca, cb, cost,
+        status = bidir_kernel(free, wp, s, t, octile,
                               fw.g, fw.parent, fw.closed, fw.hf, fw.hg, fw.hv,
                               bw.g, bw.parent, bw.closed, bw.hf, bw.hg, bw.hv,
                               state, mu, chunk)

@@ -30,6 +30,7 @@ from scipy import ndimage
 
 #: height of an obstacle's boundary cells (paper sec. 2)
 BOUNDARY_HEIGHT = 10.0
+_SQRT2_PLUS = 2.0 ** 0.5 + 1e-9
 
 
 def contour_map(occupied, influence_radius: float = 3.0) -> np.ndarray:
@@ -54,9 +55,8 @@ def contour_map(occupied, influence_radius: float = 3.0) -> np.ndarray:
     height[free] = outside[free]
     if free.any():
         d_in = ndimage.distance_transform_edt(occ)
-        inside = BOUNDARY_HEIGHT + (d_in - 1.0)
-        boundary = occ & ndimage.binary_dilation(free, structure=np.ones((3, 3), dtype=bool))
-        inside[boundary] = BOUNDARY_HEIGHT
+        # d_in <= sqrt 2 exactly when a free cell is among the 8 neighbours: a boundary cell
+        inside = np.where(d_in <= _SQRT2_PLUS, BOUNDARY_HEIGHT, BOUNDARY_HEIGHT + (d_in - 1.0))
         height[occ] = inside[occ]
     else:  # all obstacle: nothing to measure the interior from; call it all boundary
         height[:] = BOUNDARY_HEIGHT

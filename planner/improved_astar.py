@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from planner.astar import (HEURISTICS, STOP_POLL_EXPANSIONS, _heuristic, heap_pop, heap_push,
-                           neighbour_tables, padded_free, padded_index, run_astar, trace_path)
+                           neighbour_tables, padded_free, padded_index, padded_values, run_astar, trace_path)
 from planner.contour import contour_map
 from planner.grid import GridMap
 from planner.result import PlanResult
@@ -79,7 +79,7 @@ class WeightedContourParams:
 
 
 @njit(cache=True)
-def improved_kernel(free, height, wp, start, goal, octile, off, ca, cb, cost,
+def improved_kernel(free, height, wp, start, goal, octile,
                     g, parent, closed, hf, hg, hv, state, budget):
     """Greedy contour walk with open-list fallback; up to `budget` closings.
 
@@ -87,6 +87,7 @@ def improved_kernel(free, height, wp, start, goal, octile, off, ca, cb, cost,
     1 (goal closed), 2 (no path), 3 (heap full: grow, resume). The open heap is keyed by
     (height, -f): `heap_push` puts the larger second key first, i.e. the smaller f.
     """
+    off, ca, cb, cost = neighbour_tables(wp)
     gx = goal % wp
     gy = goal // wp
     n = state[0]
@@ -182,10 +183,9 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     params = _check(params, ImprovedAStarParams)
     height = contour_map(grid.occupied, params.influence_radius)
     free, wp = padded_free(grid.occupied)
-    h_flat = np.pad(height, 1).ravel()
+    h_flat = padded_values(height)
     s = padded_index(start[0], start[1], wp)
     t = padded_index(goal[0], goal[1], wp)
-    off, ca, cb, cost = neighbour_tables(wp)
     n_cells = free.size
     g = np.full(n_cells, np.inf)
     g[s] = 0.0
@@ -193,7 +193,7 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     parent[s] = s
     closed = np.zeros(n_cells, dtype=np.uint8)
     closed[s] = 1
-    cap = max(1024, n_cells // 8)
+    cap = max(256, n_cells // 8)
     hf, hg, hv = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int32)
     state = np.array([0, 1, 1, s], dtype=np.int64)
     octile = params.heuristic == "octile"
@@ -202,7 +202,7 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(state[1])
-        status = improved_kernel(free, h_flat, wp, s, t, octile, off, ca, cb, cost,
+        status = improved_kernel(free, h_flat, wp, s, t, octile,
                                  g, parent, closed, hf, hg, hv, state, chunk)
         expanded, computed = int(state[1]), int(state[2])
         if status == 1:
