@@ -267,3 +267,28 @@ class ZenohBus:
                     query.reply(k, data, encoding=zenoh.Encoding.APPLICATION_JSON)
                 except zenoh.ZError as exc:
                     log.debug("query reply failed: %s", exc)
+
+
+def add_zenoh_arguments(parser) -> None:
+    """Add `--zenoh-mode`, `--zenoh-connect EP`..., `--zenoh-listen EP`..., `--no-zenoh`."""
+    parser.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
+                        help="peer (default) or client of a router (fleet)")
+    parser.add_argument("--zenoh-connect", action="append", metavar="EP", default=None,
+                        help="zenoh endpoint to connect to, repeatable (e.g. tcp/127.0.0.1:7447)")
+    parser.add_argument("--zenoh-listen", action="append", metavar="EP", default=None,
+                        help="zenoh endpoint to listen on, repeatable "
+                             "(peer default tcp/127.0.0.1:0: loopback only)")
+    parser.add_argument("--no-zenoh", action="store_true", help="do not open the zenoh bus")
+
+
+def bus_from_args(args, sysid: int, home_latlon=None, **kwargs) -> ZenohBus | None:
+    """A ZenohBus from `add_zenoh_arguments`' flags, or None with `--no-zenoh`.
+
+    Missing attributes take the defaults, so any argparse namespace works.
+    """
+    if getattr(args, "no_zenoh", False):
+        return None
+    return ZenohBus(sysid, mode=getattr(args, "zenoh_mode", "peer") or "peer",
+                    connect=getattr(args, "zenoh_connect", None) or (),
+                    listen=getattr(args, "zenoh_listen", None), home_latlon=home_latlon,
+                    **kwargs)

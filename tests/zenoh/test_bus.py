@@ -170,3 +170,16 @@ def test_close_is_idempotent_and_publish_after_close_is_harmless(endpoint):
     bus.close()
     bus.publish_state({"x_m": 1.0})
     assert bus.closed
+
+
+def test_bus_from_args(endpoint):
+    import argparse
+
+    from companion.bus import add_zenoh_arguments, bus_from_args
+
+    p = argparse.ArgumentParser()
+    add_zenoh_arguments(p)
+    assert bus_from_args(p.parse_args(["--no-zenoh"]), 1) is None
+    args = p.parse_args(["--zenoh-listen", endpoint])
+    with bus_from_args(args, 8, home_latlon=HOME) as bus:
+        assert bus.sysid == 8 and bus.home_latlon == HOME
