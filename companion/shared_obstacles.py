@@ -99,3 +99,41 @@ class SharedObstacles:
     def circles(self, now_unix_s: float) -> list[tuple[float, float, float]]:
         """`current` as (x_m, y_m, radius_m) circles in our ENU frame."""
         return [(o.x_m, o.y_m, o.radius_m) for o in self.current(now_unix_s)]
+
+
+def obstacles_from_grid(occupied, resolution_m: float, origin_m, seen_unix_s: float, *,
+                        cluster_m: float = 1.0, near_m=None, max_count: int = 1024) -> list[dict]:
+    """Occupied cells of a grid as a few circles, ready for `ZenohBus.publish_obstacles`.
+
+    The grid (`occupied[row, col]`, cell centre = origin_m + (index + 0.5) * resolution_m,
+    ENU) is cut into square blocks of about `cluster_m`; each block holding occupied cells
+    becomes one circle around them (centre = their mean, radius = farthest cell centre +
+    half a cell diagonal), so the circles cover every occupied cell. At most `max_count`
+    circles, nearest `near_m` (x_m, y_m) first when given. Returns
+    [{"x_m", "y_m", "radius_m", "seen_unix_s"}].
+    """
+    import numpy as np
+
+    occ = np.asarray(occupied, dtype=bool)
+    res = float(resolution_m)
+    rows, cols = np.nonzero(occ)
+    if rows.size == 0:
+        return []
+    k = max(1, int(round(float(cluster_m) / res)))
+    xs = float(origin_m[0]) + (cols + 0.5) * res
+    ys = float(origin_m[1]) + (rows + 0.5) * res
+    block = (rows // k) * (occ.shape[1] // k + 1) + cols // k
+    ids, inverse = np.unique(block, return_inverse=True)
+    counts = np.bincount(inverse)
+    cx = np.bincount(inverse, weights=xs) / counts
+    cy = np.bincount(inverse, weights=ys) / counts
+    dist = np.hypot(xs - cx[inverse], ys - cy[inverse])
+    radius = np.zeros(ids.size)
+    np.maximum.at(radius, inverse, dist)
+    radius += res * math.sqrt(0.5)
+    order = np.arange(ids.size)
+    if near_m is not None:
+        order = np.argsort(np.hypot(cx - float(near_m[0]), cy - float(near_m[1])), kind="stable")
+    order = order[:max(0, int(max_count))]
+    return [{"x_m": float(cx[i]), "y_m": float(cy[i]), "radius_m": float(radius[i]),
+             "seen_unix_s": float(seen_unix_s)} for i in order]

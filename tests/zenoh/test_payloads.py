@@ -170,3 +170,31 @@ def test_shared_obstacles_stale_payload_items_not_kept():
     pay = _peer_payload(2, HOME, [{"x_m": 1, "y_m": 1, "radius_m": 1, "seen_unix_s": 0}], 0.0)
     assert shared.ingest(pay, 50.0) == 0 and shared.current(50.0) == []
     assert math.isclose(shared.max_age_s, 10.0)
+
+
+def test_obstacles_from_grid_covers_every_occupied_cell():
+    from companion.shared_obstacles import obstacles_from_grid
+
+    rng = np.random.default_rng(3)
+    occ = rng.random((40, 60)) < 0.05
+    res, origin = 0.25, (-2.0, 3.0)
+    circles = obstacles_from_grid(occ, res, origin, 7.0, cluster_m=1.0)
+    assert 0 < len(circles) < occ.sum()          # clustered: fewer circles than cells
+    rows, cols = np.nonzero(occ)
+    for r, c in zip(rows, cols):
+        x, y = origin[0] + (c + 0.5) * res, origin[1] + (r + 0.5) * res
+        # the whole cell (its corners) lies inside some circle
+        assert any(math.hypot(x - o["x_m"], y - o["y_m"]) + res * math.sqrt(0.5)
+                   <= o["radius_m"] + 1e-9 for o in circles)
+    assert all(o["seen_unix_s"] == 7.0 and o["radius_m"] <= 1.5 for o in circles)
+    assert obstacles_from_grid(np.zeros((3, 3), bool), 1.0, (0, 0), 0.0) == []
+
+
+def test_obstacles_from_grid_single_cell_and_nearest_first():
+    from companion.shared_obstacles import obstacles_from_grid
+
+    occ = np.zeros((10, 10), bool)
+    occ[0, 0] = occ[9, 9] = True
+    out = obstacles_from_grid(occ, 1.0, (0.0, 0.0), 1.0, near_m=(9.0, 9.0), max_count=1)
+    assert out == [{"x_m": 9.5, "y_m": 9.5, "radius_m": pytest.approx(math.sqrt(0.5)),
+                    "seen_unix_s": 1.0}]
