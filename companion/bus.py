@@ -146,7 +146,11 @@ class ZenohBus:
             if self._closed:
                 return data
             self._latest[leaf] = data
-        self._pubs[leaf].put(data)
+        try:
+            self._pubs[leaf].put(data)
+        except zenoh.ZError:
+            if not self._closed:   # a put racing close() is dropped quietly
+                raise
         return data
 
     def publish_state(self, state: dict) -> None:
