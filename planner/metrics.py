@@ -137,8 +137,9 @@ def densify(path, spacing: float = 0.1) -> np.ndarray:
         return p.copy()
     seg = np.diff(p, axis=0)
     n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / spacing).astype(np.int64))
-    t = np.concatenate([np.arange(k) / k for k in n])
     base = np.repeat(np.arange(len(seg)), n)
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    t = (np.arange(int(n.sum())) - first[base]) / n[base]
     out = p[base] + seg[base] * t[:, None]
     return np.vstack([out, p[-1:]])
 

@@ -76,6 +76,13 @@ def parse_obstacles(items: Iterable | None) -> list[DynamicObstacle]:
 
 def obstacle_array(items: Iterable | None) -> np.ndarray:
     """An (N, 5) float array [x, y, radius, vx, vy] (cells, cells/s) for the numeric kernels."""
+    if isinstance(items, np.ndarray) and items.ndim == 2 and items.shape[1] in (3, 5):
+        arr = np.asarray(items, dtype=np.float64)
+        if not np.isfinite(arr).all() or (arr[:, 2] < 0).any():
+            raise ValueError("obstacles must be finite with radius >= 0")
+        if arr.shape[1] == 3:
+            arr = np.hstack([arr, np.zeros((len(arr), 2))])
+        return np.ascontiguousarray(arr)
     obs = parse_obstacles(items)
     if not obs:
         return np.zeros((0, 5), dtype=np.float64)

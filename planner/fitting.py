@@ -1,0 +1,129 @@
+"""Least-squares smoothing of a path, segment by segment (paper eq. 12-15).
+
+The paper fits y = a0 + a1 x + ... + ak x^k (eq. 12) by least squares (eq. 13-14) and solves
+with A = (X^T X)^-1 X^T Y (eq. 15). Two gaps are closed here:
+
+* y = f(x) cannot represent a vertical run, so each segment is fitted parametrically: x(u)
+  and y(u) over its normalised arc length u in [0, 1].
+* separate fits would not meet at the segment ends (the discontinuity the paper fits to cure),
+  so the ends are pinned: x(u) = x0 + (x1 - x0) u + u (1 - u) (c0 + c1 u + ...), and only the
+  c's are fitted (degree k overall, k - 1 free coefficients per coordinate).
+
+The normal equations are never formed: the coefficients come from `numpy.linalg.lstsq`
+(an SVD-based solver), which stays accurate where X^T X is ill-conditioned.
+
+A fitted segment must not come closer to any obstacle than the unfitted path did anywhere
+(its minimum clearance, `planner.metrics`); a segment that would is kept as it was.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.grid import GridMap
+from planner.metrics import clearance_profile
+from planner.obstacles import obstacle_array
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """`points` (N, 2) the fitted path (same count and order as the input); `fitted` and
+    `kept` count the segments that were smoothed and those kept because the fit would have
+    lost clearance (segments too short to fit count in neither); `min_clearance_cells` is the
+    unfitted path's clearance the fit had to keep (inf without a grid or obstacles)."""
+
+    points: np.ndarray
+    fitted: int
+    kept: int
+    min_clearance_cells: float
+
+
+def fit_segment(points, degree: int = 3) -> np.ndarray:
+    """Least-squares parametric fit of one segment with its end points pinned.
+
+    `points` (n, 2) in order; returns (n, 2): the fitted curve evaluated at each input point's
+    normalised arc length. `degree` >= 1 (1 = the chord). Fewer than degree + 1 points, or a
+    segment of zero length, come back unchanged.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if degree < 1:
+        raise ValueError(f"degree must be >= 1, got {degree}")
+    n = len(p)
+    if n < 3:
+        return p.copy()
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    if s[-1] <= 1e-12:
+        return p.copy()
+    u = s / s[-1]
+    chord = p[0] + np.outer(u, p[-1] - p[0])
+    if degree == 1:
+        return chord
+    free = degree - 1
+    if n - 2 < free:
+        return p.copy()
+    bump = (u * (1.0 - u))[:, None] * u[:, None] ** np.arange(free)[None, :]
+    # interior points only: the ends are pinned exactly
+    coef, *_ = np.linalg.lstsq(bump[1:-1], (p - chord)[1:-1], rcond=None)
+    out = chord + bump @ coef
+    out[0], out[-1] = p[0], p[-1]
+    return out
+
+
+def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = None,
+             obstacles=None, spacing: float = 0.1, merge_cells: float = 0.0,
+             max_deviation_cells: float = math.inf, min_points: int = 4) -> FitResult:
+    """Fit each segment of `points` between consecutive `breaks` (sorted point indices; the
+    first and last point are always breaks; default: none in between).
+
+    `merge_cells` drops a break closer than that (along the path) to the previous one, so a
+    staircase of turning points is fitted as one segment. A fitted segment is accepted when it
+    deviates at most `max_deviation_cells` from its points and, with `grid` and/or `obstacles`
+    (circles in cells), keeps the unfitted path's minimum clearance (sampled every `spacing`
+    cells); otherwise it is split at its middle point and the halves are tried, down to
+    `min_points` points, below which a segment is kept as it was.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    n = len(p)
+    if n < 3:
+        return FitResult(p.copy(), 0, 0, math.inf)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    cuts = [0]
+    for i in sorted({int(i) for i in (breaks if breaks is not None else ()) if 0 < int(i) < n - 1}):
+        if s[i] - s[cuts[-1]] >= merge_cells:
+            cuts.append(i)
+    if s[-1] - s[cuts[-1]] < merge_cells and len(cuts) > 1:
+        cuts.pop()
+    cuts.append(n - 1)
+    obstacles = obstacle_array(obstacles)
+    check = grid is not None or len(obstacles) > 0
+    floor = (float(clearance_profile(p, grid, obstacles, spacing).min()) if check
+             else math.inf)
+    out = p.copy()
+    counts = [0, 0]
+
+    def attempt(a: int, z: int) -> None:
+        if z - a + 1 < max(min_points, 3):
+            if z - a + 1 >= 3:
+                counts[1] += 1
+            return
+        seg = fit_segment(p[a:z + 1], degree)
+        ok = float(np.hypot(*(seg - p[a:z + 1]).T).max()) <= max_deviation_cells
+        if ok and check:
+            ok = clearance_profile(seg, grid, obstacles, spacing).min() >= floor - 1e-9
+        if ok:
+            out[a:z + 1] = seg
+            counts[0] += 1
+            return
+        mid = (a + z) // 2
+        if mid - a + 1 < max(min_points, 3) and z - mid + 1 < max(min_points, 3):
+            counts[1] += 1
+            return
+        attempt(a, mid)
+        attempt(mid, z)
+
+    for a, z in zip(cuts[:-1], cuts[1:]):
+        attempt(a, z)
+    return FitResult(out, counts[0], counts[1], floor)

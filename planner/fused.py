@@ -1,0 +1,462 @@
+"""The fused planner (paper sec. 4-5): improved A* on the contour map, then the improved APF
+along the interval points against the obstacles known now, then least-squares fitting.
+
+Two faces:
+
+* `solve_fused` for `plan(..., algorithm="fused")`: one shot over the whole route.
+* `FusedPlanner` for the companion's loop: `update(pose, obstacles, now_s)` returns a
+  timestamped `Route`. The global path is kept until the goal changes, the map changes shape,
+  or the current grid blocks what is left of it; each cycle only runs the improved APF over a
+  window of the next interval points and fits that, so a cycle touches a few hundred cells,
+  never the whole grid (the grid-wide work, inflation and the contour map, happens only when
+  the global path is recomputed).
+
+Where the paper is silent we chose:
+
+* the global search runs on the grid inflated by `inflation_cells` (cells whose centre lies
+  within that distance of a blocked cell's centre), with the cells around the start and the
+  goal left open so a robot that starts near a wall can leave it; when that finds nothing,
+  on the plain grid;
+* when the APF cannot get through (boxed in, or out of its eq. 11 budget: a dynamic obstacle
+  sitting in a passage), the obstacles are rasterised (cells whose centre is within
+  radius + robot radius + `raster_margin_cells` of a circle's centre), A* finds a way round in
+  the window's box (the whole map for `solve_fused`), and the APF follows that; if the APF
+  still fails, that A* path is used as it is when it keeps the robot radius clear; otherwise
+  there is no route this cycle (`found=False`, reason "blocked");
+* the fitted segments are those between the turning points of the global path, as the APF
+  crossed them; fitting never reduces the clearance of the unfitted route.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Sequence
+
+import numpy as np
+from scipy import ndimage
+
+from planner.fitting import fit_path
+from planner.grid import GridMap
+from planner.improved_apf import ImprovedAPFParams, improved_apf_follow, interval_points
+from planner.metrics import clearance_profile, densify
+from planner.obstacles import obstacle_array
+from planner.result import PlanResult, path_length
+
+
+@dataclass(frozen=True)
+class FusedParams:
+    """Parameters of the fused planner (cell units).
+
+    `robot_radius_cells`: the robot's radius; every route keeps at least this from the edge of
+    every obstacle it was given (and from the map border). `inflation_cells`: extra
+    inflation of blocked cells for the global search (0 = none). `contour_influence_cells`:
+    influence radius of the contour map of the improved A*. `interval_cells`: R (eq. 8), also
+    the radius of the range judgment. `iteration_k`: K of eq. 11. `local_window_points`:
+    interval points ahead that `FusedPlanner.update` runs the APF over (None = the whole
+    route, as `solve_fused` does). `fit_degree`: polynomial degree of the fit (1 = chords).
+    `fit`: whether to fit at all. `fallback`: whether to detour with A* round obstacles the
+    APF cannot pass. `raster_margin_cells`: extra radius when rasterising circles for that
+    detour. `off_path_cells`: a robot farther than this from its global path replans.
+    `global_algorithm`: "improved-astar" (paper) or any grid search `plan` knows.
+    `apf`: gains and limits of the improved APF (its robot radius, R and K are taken from here).
+    """
+
+    robot_radius_cells: float = 0.3
+    inflation_cells: float = 0.0
+    contour_influence_cells: float = 2.0
+    interval_cells: float = 2.0
+    iteration_k: int = 10
+    local_window_points: int | None = 8
+    fit_degree: int = 4
+    fit_merge_cells: float = 4.0
+    fit_max_deviation_cells: float = 0.75
+    fit: bool = True
+    fallback: bool = True
+    raster_margin_cells: float = 0.1
+    off_path_cells: float = 4.0
+    global_algorithm: str = "improved-astar"
+    apf: ImprovedAPFParams = field(default_factory=ImprovedAPFParams)
+
+    def __post_init__(self) -> None:
+        for name in ("robot_radius_cells", "inflation_cells", "raster_margin_cells"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"FusedParams.{name} must be a finite number >= 0, got {v!r}")
+        for name in ("contour_influence_cells", "interval_cells", "off_path_cells"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"FusedParams.{name} must be a positive number, got {v!r}")
+        if not (isinstance(self.iteration_k, int) and self.iteration_k > 0):
+            raise ValueError(f"FusedParams.iteration_k must be a positive integer, got "
+                             f"{self.iteration_k!r}")
+        w = self.local_window_points
+        if w is not None and not (isinstance(w, int) and w >= 2):
+            raise ValueError(f"FusedParams.local_window_points must be None or >= 2, got {w!r}")
+        if not (isinstance(self.fit_degree, int) and 1 <= self.fit_degree <= 7):
+            raise ValueError(f"FusedParams.fit_degree must be 1..7, got {self.fit_degree!r}")
+        if not isinstance(self.apf, ImprovedAPFParams):
+            raise TypeError("FusedParams.apf must be ImprovedAPFParams")
+        # the APF sees the same robot, R and K
+        object.__setattr__(self, "apf", replace(
+            self.apf, robot_radius_cells=float(self.robot_radius_cells),
+            interval_cells=float(self.interval_cells), iteration_k=self.iteration_k))
+
+
+@dataclass(frozen=True)
+class Route:
+    """One cycle's answer of `FusedPlanner.update`.
+
+    `points` (N, 2) cell coordinates, current pose first, goal last (empty when not found);
+    `global_points` (M, 2) the global path it was built on; `stamp_s` the `now_s` passed to
+    `update`; `replanned_global` whether the global path was recomputed this cycle; `reason`:
+    "initial", "goal-changed", "map-changed", "blocked", "off-path", "reused", "at-goal"
+    (found), or "unreachable", "blocked", "goal-blocked", "start-blocked" (not found).
+    """
+
+    found: bool
+    points: np.ndarray
+    global_points: np.ndarray
+    stamp_s: float
+    replanned_global: bool
+    reason: str
+    info: dict = field(default_factory=dict, compare=False)
+
+
+# --- helpers ----------------------------------------------------------------------------
+def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Blocked cells grown by `radius_cells`: a cell is blocked when its centre lies within
+    that distance of a blocked cell's centre (Euclidean distance transform)."""
+    occ = np.asarray(occupied, dtype=bool)
+    if radius_cells <= 0 or not occ.any():
+        return occ.copy()
+    return ndimage.distance_transform_edt(~occ) <= radius_cells
+
+
+def rasterise(shape, obs: np.ndarray, extra_cells: float, offset=(0, 0)) -> np.ndarray:
+    """Bool mask of `shape` (rows, cols): cells whose centre (shifted by `offset` = (x0, y0)
+    of the mask's cell (0, 0)) lies within radius + `extra_cells` of a circle of `obs`."""
+    h, w = shape
+    mask = np.zeros((h, w), dtype=bool)
+    x0, y0 = offset
+    for ox, oy, r, *_ in obs:
+        reach = r + extra_cells
+        i0 = max(int(math.floor(ox - reach)) - x0, 0)
+        i1 = min(int(math.ceil(ox + reach)) - x0, w - 1)
+        j0 = max(int(math.floor(oy - reach)) - y0, 0)
+        j1 = min(int(math.ceil(oy + reach)) - y0, h - 1)
+        if i0 > i1 or j0 > j1:
+            continue
+        jj, ii = np.mgrid[j0:j1 + 1, i0:i1 + 1]
+        mask[j0:j1 + 1, i0:i1 + 1] |= np.hypot(ii + x0 - ox, jj + y0 - oy) < reach
+    return mask
+
+
+def _open_around(occ: np.ndarray, raw: np.ndarray, cell, radius: float) -> None:
+    """Clear, in place, cells of `occ` that are free in `raw` within `radius` of `cell`."""
+    x, y = cell
+    h, w = occ.shape
+    r = int(math.ceil(radius)) + 1
+    j0, j1, i0, i1 = max(y - r, 0), min(y + r, h - 1), max(x - r, 0), min(x + r, w - 1)
+    jj, ii = np.mgrid[j0:j1 + 1, i0:i1 + 1]
+    near = np.hypot(ii - x, jj - y) <= radius + 1.0
+    occ[j0:j1 + 1, i0:i1 + 1] &= ~(near & ~raw[j0:j1 + 1, i0:i1 + 1])
+
+
+def _search(occ: np.ndarray, start, goal, algorithm: str, contour: float):
+    """Grid search on a bare occupancy array; returns the PlanResult."""
+    from planner.api import plan
+    from planner.improved_astar import ImprovedAStarParams
+
+    params = (ImprovedAStarParams(influence_radius=contour) if algorithm == "improved-astar"
+              else None)
+    return plan(GridMap(occ), start, goal, algorithm, params=params)
+
+
+def _breaks(labels: np.ndarray, turning: np.ndarray) -> list[int]:
+    """Point indices where the APF moved past a turning interval point."""
+    idx = np.flatnonzero(turning)
+    out = []
+    for t in idx[1:-1]:
+        k = int(np.searchsorted(labels, t, side="left"))
+        if 0 < k < len(labels) - 1:
+            out.append(k)
+    return out
+
+
+def _clear_enough(points, grid: GridMap, obs, robot_r: float) -> bool:
+    return bool(len(points)) and float(
+        clearance_profile(points, grid, obs).min()) >= robot_r - 1e-9
+
+
+class FusedPlanner:
+    """The stateful fused planner for a replanning loop (cell coordinates throughout).
+
+    `update(pose, obstacles, now_s)` -> `Route`. Reuses the global path until the goal changes,
+    the grid changes shape, the current grid blocks the rest of the path, or the robot is more
+    than `params.off_path_cells` from it.
+    """
+
+    def __init__(self, grid: GridMap, goal: tuple[float, float],
+                 params: FusedParams = FusedParams()) -> None:
+        if not isinstance(params, FusedParams):
+            raise TypeError(f"params must be FusedParams, got {type(params).__name__}")
+        self.params = params
+        self._grid = grid
+        self._inflated: np.ndarray | None = None
+        self._goal = (float(goal[0]), float(goal[1]))
+        self._global: np.ndarray | None = None
+        self._wp = np.zeros((0, 2))
+        self._turn = np.zeros(0, dtype=bool)
+        self._prog = 0
+        self._pending = "initial"
+
+    # --- inputs -------------------------------------------------------------------------
+    @property
+    def grid(self) -> GridMap:
+        """The grid the planner currently plans on."""
+        return self._grid
+
+    @property
+    def goal(self) -> tuple[float, float]:
+        """The goal in cell coordinates."""
+        return self._goal
+
+    def set_goal(self, goal) -> None:
+        """A new goal (cell coordinates); the next update replans when it differs."""
+        g = (float(goal[0]), float(goal[1]))
+        if g != self._goal:
+            self._goal = g
+            self._global = None
+            self._pending = "goal-changed"
+
+    def set_grid(self, grid: GridMap) -> None:
+        """New occupancy. A different shape forces a replan; otherwise the next update checks
+        whether the rest of the global path is still free."""
+        if grid.shape != self._grid.shape:
+            self._global = None
+            self._pending = "map-changed"
+        elif np.array_equal(grid.occupied, self._grid.occupied):
+            self._grid = grid
+            return
+        self._grid = grid
+        self._inflated = None
+
+    # --- the cycle ----------------------------------------------------------------------
+    def _inflated_grid(self) -> np.ndarray:
+        if self._inflated is None:
+            self._inflated = inflate(self._grid.occupied, self.params.inflation_cells)
+        return self._inflated
+
+    def _plan_global(self, start_cell, goal_cell):
+        p = self.params
+        raw = self._grid.occupied
+        tries = []
+        if p.inflation_cells > 0:
+            occ = self._inflated_grid().copy()
+            _open_around(occ, raw, start_cell, p.inflation_cells)
+            _open_around(occ, raw, goal_cell, p.inflation_cells)
+            tries.append(occ)
+        tries.append(raw)
+        for occ in tries:
+            res = _search(occ, start_cell, goal_cell, p.global_algorithm,
+                          p.contour_influence_cells)
+            if res.found:
+                return res
+        return None
+
+    def _blocked(self) -> bool:
+        """True when the current grid blocks the rest of the global path."""
+        if self._global is None:
+            return True
+        rest = self._wp[self._prog:]
+        if len(rest) == 0:
+            return False
+        pts = densify(rest, 0.5)
+        ij = np.floor(pts + 0.5).astype(np.int64)
+        occ = self._grid.occupied
+        inside = ((ij[:, 0] >= 0) & (ij[:, 0] < occ.shape[1]) & (ij[:, 1] >= 0)
+                  & (ij[:, 1] < occ.shape[0]))
+        if not inside.all():
+            return True
+        return bool(occ[ij[:, 1], ij[:, 0]].any())
+
+    def _progress(self, pos: np.ndarray) -> float:
+        """Advance the index of the interval point the robot last passed; return its distance
+        from the global path (cells)."""
+        wp = self._wp
+        if len(wp) < 2:
+            return float(np.hypot(*(wp[0] - pos))) if len(wp) else math.inf
+        j0 = self._prog
+        j1 = min(j0 + 12, len(wp) - 1)
+        a = wp[j0:j1]
+        b = wp[j0 + 1:j1 + 1]
+        ab = b - a
+        ll = np.maximum((ab ** 2).sum(axis=1), 1e-12)
+        t = np.clip(((pos - a) * ab).sum(axis=1) / ll, 0.0, 1.0)
+        d = np.hypot(*(a + ab * t[:, None] - pos).T)
+        k = int(np.argmin(d))
+        self._prog = j0 + k
+        return float(d[k])
+
+    def update(self, pose: tuple[float, float, float], obstacles: Sequence,
+               now_s: float) -> Route:
+        """One planning cycle from `pose` = (x, y, yaw_rad) in cells with the dynamic
+        `obstacles` (DynamicObstacle or (x, y, r[, vx, vy]) in cells) seen at `now_s`."""
+        p = self.params
+        pos = np.array([float(pose[0]), float(pose[1])])
+        obs = obstacle_array(obstacles)
+        grid = self._grid
+        empty = np.zeros((0, 2))
+        glob_pts = self._global if self._global is not None else empty
+
+        def fail(reason, replanned=False, **info):
+            g = self._global if self._global is not None else empty
+            return Route(False, empty, g, float(now_s), replanned, reason, info)
+
+        goal = np.array(self._goal)
+        if not grid.is_free(*self._goal):
+            return fail("unreachable", why="goal outside the map or blocked")
+        if not grid.in_bounds(*pos):
+            return fail("start-blocked", why="pose outside the map")
+        if float(np.hypot(*(goal - pos))) <= p.apf.goal_tolerance_cells:
+            pts = np.vstack([pos, goal])
+            return Route(True, pts, glob_pts, float(now_s), False, "at-goal", {})
+
+        replanned = False
+        reason = "reused"
+        if self._global is None:
+            reason = self._pending
+        elif self._blocked():
+            reason = "blocked"
+        elif self._progress(pos) > p.off_path_cells:
+            reason = "off-path"
+        if reason != "reused":
+            start_cell = self._free_cell_near(pos)
+            if start_cell is None:
+                return fail("start-blocked", why="no free cell near the pose")
+            res = self._plan_global(start_cell, grid.cell_of(*self._goal))
+            replanned = True
+            if res is None:
+                self._global = None
+                self._pending = "initial"
+                return fail("unreachable", replanned=True)
+            self._global = np.asarray(res.path, dtype=float)
+            self._wp, self._turn = interval_points(self._global, p.interval_cells)
+            self._prog = 0
+            self._pending = "reused"
+            self._progress(pos)
+        glob_pts = self._global
+
+        # the window: the pose, then the interval points after the one last passed
+        w = p.local_window_points
+        nxt = self._prog + 1
+        end = len(self._wp) if w is None else min(nxt + w, len(self._wp))
+        win = np.vstack([pos, self._wp[nxt:end]])
+        turn = np.concatenate([[True], self._turn[nxt:end]])
+        end_is_goal = end == len(self._wp)
+        local, labels, lturn, info = self._local(win, turn, end_is_goal, obs)
+        if local is None:
+            return Route(False, empty, glob_pts, float(now_s), replanned, "blocked", info)
+        if p.fit and len(local) > 3:
+            fr = fit_path(local, _breaks(labels, lturn), degree=p.fit_degree, grid=grid,
+                          obstacles=obs, merge_cells=p.fit_merge_cells,
+                          max_deviation_cells=p.fit_max_deviation_cells)
+            local = fr.points
+            info.update(fitted_segments=fr.fitted, kept_segments=fr.kept)
+        pts = np.vstack([local, self._wp[end:]]) if not end_is_goal else local
+        return Route(True, pts, glob_pts, float(now_s), replanned, reason, info)
+
+    def _free_cell_near(self, pos):
+        g = self._grid
+        ci, cj = g.cell_of(*pos)
+        for r in range(0, 4):
+            best = None
+            for j in range(cj - r, cj + r + 1):
+                for i in range(ci - r, ci + r + 1):
+                    if g.is_free(i, j):
+                        d = math.hypot(i - pos[0], j - pos[1])
+                        if best is None or d < best[0]:
+                            best = (d, (i, j))
+            if best is not None:
+                return best[1]
+        return None
+
+    def _local(self, win, turn, end_is_goal, obs):
+        """The APF over the window, or the detour when it cannot pass."""
+        p = self.params
+        grid = self._grid
+        res = improved_apf_follow(grid, None, obs, p.apf, end_is_goal=end_is_goal,
+                                  waypoints=win, turning=turn)
+        info = {"apf": res.reason, "detour": False, "apf_iterations": res.iterations}
+        if res.found:
+            return res.points, res.labels, res.turning, info
+        if not p.fallback:
+            return None, None, None, info
+        info["detour"] = True
+        detour = self._detour(win, obs)
+        if detour is None:
+            return None, None, None, info
+        wp2, turn2 = interval_points(detour, p.interval_cells)
+        res2 = improved_apf_follow(grid, None, obs, p.apf, end_is_goal=end_is_goal,
+                                   waypoints=wp2, turning=turn2)
+        info["apf_detour"] = res2.reason
+        if res2.found:
+            return res2.points, res2.labels, res2.turning, info
+        if _clear_enough(detour, grid, obs, p.robot_radius_cells):
+            dd = np.asarray(detour, dtype=float)
+            return dd, np.arange(len(dd)), np.ones(len(dd), dtype=bool), info
+        return None, None, None, info
+
+    def _detour(self, win, obs):
+        """A* round the rasterised obstacles inside the window's box (+ margin)."""
+        p = self.params
+        grid = self._grid
+        base = self._inflated_grid() if p.inflation_cells > 0 else grid.occupied
+        margin = int(math.ceil(2 * p.interval_cells)) + 2
+        lo = np.floor(win.min(axis=0)).astype(int) - margin
+        hi = np.ceil(win.max(axis=0)).astype(int) + margin
+        x0, y0 = max(lo[0], 0), max(lo[1], 0)
+        x1, y1 = min(hi[0], grid.width - 1), min(hi[1], grid.height - 1)
+        sub = base[y0:y1 + 1, x0:x1 + 1].copy()
+        raw = grid.occupied[y0:y1 + 1, x0:x1 + 1]
+        sub |= rasterise(sub.shape, obs, p.robot_radius_cells + p.raster_margin_cells,
+                         (x0, y0))
+        sc = grid.cell_of(*win[0])
+        gc = grid.cell_of(*win[-1])
+        s = (sc[0] - x0, sc[1] - y0)
+        g = (gc[0] - x0, gc[1] - y0)
+        if sub[g[1], g[0]]:
+            return None
+        if sub[s[1], s[0]]:
+            _open_around(sub, raw | rasterise(sub.shape, obs, p.robot_radius_cells, (x0, y0)),
+                         s, 1.0)
+            sub[s[1], s[0]] = False
+        res = _search(sub, s, g, "astar", p.contour_influence_cells)
+        if not res.found:
+            return None
+        path = np.asarray(res.path, dtype=float) + np.array([x0, y0], dtype=float)
+        if np.hypot(*(path[0] - win[0])) > 1e-9:
+            path = np.vstack([win[0], path])
+        if np.hypot(*(path[-1] - win[-1])) > 1e-9:
+            path = np.vstack([path, win[-1]])
+        return path
+
+
+def solve_fused(grid: GridMap, start, goal, *, obstacles=(), seed=None, should_stop=None,
+                max_expansions=None, params: FusedParams | None = None) -> PlanResult:
+    """The fused planner for `plan(..., "fused")`: one cycle of `FusedPlanner` over the whole
+    route (global improved A*, improved APF against `obstacles`, fitting)."""
+    p = params or FusedParams()
+    if not isinstance(p, FusedParams):
+        raise TypeError(f"fused takes FusedParams, got {type(p).__name__}")
+    if tuple(start) == tuple(goal):
+        return PlanResult(True, np.array([start], dtype=float), 0.0, 0, 0, 0.0, "fused",
+                          {"reason": "start-is-goal"})
+    planner = FusedPlanner(grid, goal, replace(p, local_window_points=None))
+    route = planner.update((float(start[0]), float(start[1]), 0.0), obstacles, 0.0)
+    info = dict(route.info, reason=route.reason,
+                global_length=path_length(route.global_points))
+    if not route.found:
+        return PlanResult.not_found("fused", **info)
+    return PlanResult(True, route.points, path_length(route.points), 0, 0, 0.0, "fused", info)
