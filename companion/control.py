@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import logging
 
-from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega
 
 from companion.link import CommandFailed, Link
 
-mavlink = mavutil.mavlink
+mavlink = ardupilotmega
 log = logging.getLogger(__name__)
 
 #: ArduPilot Rover custom mode numbers

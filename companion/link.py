@@ -27,8 +27,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega
 
-mavlink = mavutil.mavlink
+mavlink = ardupilotmega
 log = logging.getLogger(__name__)
 
 COMPANION_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
@@ -192,7 +193,14 @@ class Link:
         self._last_reconnect_wall = -math.inf
         self._reboot_pending = False
         self.master = None
-        self._open()
+        try:
+            self._open()
+        except LinkError:
+            if not conn.startswith("tcp:"):
+                raise
+            # the autopilot may not listen yet: keep trying while waiting for its heartbeat
+            log.warning("cannot connect to %s yet; retrying", conn)
+            self._eof = True
 
     # --- connection ----------------------------------------------------------------------
     def _open(self) -> None:
@@ -222,10 +230,12 @@ class Link:
         if now - self._last_reconnect_wall < 0.2:
             return
         self._last_reconnect_wall = now
-        try:
-            self.master.close()
-        except OSError:
-            pass
+        if self.master is not None:
+            try:
+                self.master.close()
+            except OSError:
+                pass
+            self.master = None
         try:
             self._open()
             log.info("link %s reconnected", self.conn_str)
@@ -234,6 +244,8 @@ class Link:
 
     def close(self) -> None:
         """Close the connection."""
+        if self.master is None:
+            return
         try:
             self.master.close()
         except OSError:
@@ -317,6 +329,11 @@ class Link:
         for h in self._handlers.get(t, ()):
             h(msg)
 
+    @property
+    def own_ids(self) -> tuple[int, int]:
+        """(system id, component id) the companion sends as: the vehicle's sysid and 191."""
+        return (self.target.sysid if self.target else 255), COMPANION_COMPID
+
     def take_reboot(self) -> bool:
         """True once per detected autopilot reboot (or link return after a gap)."""
         if self._reboot_pending:
@@ -365,6 +382,9 @@ class Link:
 
     def send(self, fn_name: str, *args) -> None:
         """Send one message with `master.mav.<fn_name>(*args)`, tolerating a dead socket."""
+        if self.master is None:
+            self.counters["send_errors"] += 1
+            return
         try:
             getattr(self.master.mav, fn_name)(*args)
         except OSError:

@@ -15,11 +15,11 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega
 
 from companion.geodesy import Home, enu_to_int, int_to_enu
 
-mavlink = mavutil.mavlink
+mavlink = ardupilotmega
 log = logging.getLogger(__name__)
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
@@ -111,9 +111,9 @@ class MissionClient:
         types = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
 
         def mine(m):
+            me = self.link.own_ids
             return (getattr(m, "mission_type", MISSION) == mission_type
-                    and m.target_system == self.link.master.mav.srcSystem
-                    and m.target_component in (0, self.link.master.mav.srcComponent))
+                    and m.target_system == me[0] and m.target_component in (0, me[1]))
 
         while True:
             msg = self.link.wait_for(mine, types, self.item_timeout_s)
@@ -151,7 +151,7 @@ class MissionClient:
     def download(self, mission_type: int = MISSION) -> list[Item]:
         """Download the autopilot's list of `mission_type` items."""
         sysid, compid = self._target()
-        me = (self.link.master.mav.srcSystem, self.link.master.mav.srcComponent)
+        me = self.link.own_ids
 
         def to_me(m):
             return (getattr(m, "mission_type", MISSION) == mission_type

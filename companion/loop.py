@@ -1,0 +1,558 @@
+"""The replanning loop: telemetry + world model -> FusedPlanner -> checked route -> mission.
+
+Clock: the loop runs at `rate_hz` on the autopilot's clock (time_boot_ms of its telemetry,
+extrapolated by `link.AutopilotClock`), so against a sim at speed-up K it runs K times as many
+cycles per wall second, as it would in real time on the rover. When the CPU cannot keep that
+rate, a cycle starts as soon as the previous one ends; missed ticks are skipped, never queued
+(no burst of catch-up cycles), so the effective rate drops and `cycle_overruns` counts it. The
+route age checks below still use autopilot time, so a companion too slow for its sim uploads
+nothing rather than a stale route: it holds (no route) instead of driving blind.
+
+Each cycle:
+1. fail-safes: telemetry older than `telemetry_max_age_s` or no range scan for
+   `lidar_max_age_s` -> HOLD and a STATUSTEXT naming the reason; resumes when fresh again.
+2. goal reached (within `goal_tolerance_m`) -> HOLD, exit 0.
+3. `FusedPlanner.update` on the current world (the inflated grid is handed over every
+   `grid_update_period_s`, or at once when the route in use is blocked).
+4. the route is stamped with the autopilot time at which it was planned; it is dropped
+   when older than `route_max_age_s` at upload time or built on telemetry older than
+   `telemetry_max_age_s` at that time, and dropped when its waypoint polyline crosses the current grid
+   inflated by the rover radius.
+5. re-upload only on a material change (see `Companion._upload_reason`): no mission yet,
+   resuming from HOLD, after an autopilot reboot, the mission in use is now blocked, the new
+   route deviates by more than `deviation_m` from the mission in use within the next
+   `deviation_horizon_m` metres, or fewer than `end_margin_m` of mission remain ahead while the
+   goal lies beyond it. Deviation uploads are at least `min_upload_interval_s` apart. After an
+   upload the current item is set to 1: the first waypoint, which by construction lies at
+   least `first_wp_min_m` ahead of the rover (the nearest item ahead).
+6. no route -> HOLD ("no route"); no route for `unreachable_after_s` -> STATUSTEXT
+   "unreachable", HOLD, exit 1.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega
+
+from companion import routing
+from companion.config import Config
+from companion.control import AUTO, HOLD, Control
+from companion.geodesy import Home, enu_to_geodetic, geodetic_to_enu
+from companion.link import CommandFailed, Link, LinkError
+from companion.mission import MissionClient, MissionError, items_to_enu, waypoint_items
+from companion.telemetry import Telemetry
+from companion.world_model import WorldModel
+from planner.errors import PlanningError
+from planner.grid import GridMap
+
+mavlink = ardupilotmega
+log = logging.getLogger(__name__)
+
+EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
+
+
+@dataclass
+class GoalSpec:
+    """A goal in ENU metres, or as lat/lon degrees (converted once home is known)."""
+
+    x_m: float | None = None
+    y_m: float | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+
+    def enu(self, home: Home) -> tuple[float, float]:
+        """The goal in ENU metres around `home`."""
+        if self.x_m is not None:
+            return float(self.x_m), float(self.y_m)
+        return geodetic_to_enu(self.lat_deg, self.lon_deg, home)
+
+
+def make_planner(grid: GridMap, goal_cells, params: dict):
+    """A `planner.fused.FusedPlanner` for `grid` and `goal_cells` with FusedParams(**params)."""
+    from planner.fused import FusedParams, FusedPlanner
+
+    return FusedPlanner(grid, goal_cells, FusedParams(**params))
+
+
+class Companion:
+    """The companion process around one `Link` (see the module docstring)."""
+
+    def __init__(self, cfg: Config, link: Link, goal: GoalSpec | None = None,
+                 prior_map: GridMap | None = None, bus=None) -> None:
+        self.cfg = cfg
+        self.link = link
+        self.bus = bus
+        self.goal_spec = goal
+        self.prior_map = prior_map
+        self.telemetry = Telemetry(link)
+        self.mission = MissionClient(link, cfg.mission.item_timeout_s, cfg.mission.retries)
+        self.control = Control(link, cfg.mission.item_timeout_s, 3)
+        self.world: WorldModel | None = None
+        self.planner = None
+        self.goal_m: tuple[float, float] | None = None
+        self.home: Home | None = None
+        self._goal_queue: queue.Queue = queue.Queue()
+        self.uploaded_m: np.ndarray | None = None   # waypoints 1..N of the mission in use (ENU)
+        self.uploaded_to_goal = False
+        self._last_upload_s = -math.inf
+        self._need_upload = "first mission"
+        self.holding_reason: str | None = None
+        self._hold_sent = False
+        self._no_route_since: float | None = None
+        self._last_grid_s = -math.inf
+        self._grid_version = -1
+        self._pending_scan = None
+        self._engaged = False
+        self._paused_by_mode: str | None = None
+        self._armed_warned = False
+        self.route = None
+        self.route_stamp_s: float | None = None
+        self.cycle_times_s: list[float] = []
+        self.counters = {"cycles": 0, "cycle_overruns": 0, "uploads": 0, "upload_failures": 0,
+                         "stale_routes": 0, "blocked_routes": 0, "no_route_cycles": 0,
+                         "holds": 0, "resyncs": 0, "scans": 0, "scans_without_pose": 0}
+        link.on("OBSTACLE_DISTANCE", self._on_scan)
+        if bus is not None:
+            try:
+                bus.on_goal(lambda g: self._goal_queue.put((g.x_m, g.y_m)))
+            except Exception:  # the bus is optional; never let it stop the rover
+                log.exception("bus goal subscription failed")
+
+    # --- sensing --------------------------------------------------------------------------
+    def _on_scan(self, msg) -> None:
+        self.counters["scans"] += 1
+        pose = self.telemetry.pose()
+        if self.world is None or pose is None:
+            self.counters["scans_without_pose"] += 1
+            return
+        now = self.link.clock.now_s()
+        if now - pose.stamp_s > self.cfg.loop.telemetry_max_age_s:
+            self.counters["scans_without_pose"] += 1
+            return
+        scan = self.world.integrate(msg, pose.x_m, pose.y_m, pose.yaw_rad, now)
+        if scan is None or len(scan.angle_rad) == 0:
+            return
+
+    # --- setup ----------------------------------------------------------------------------
+    def request_streams(self) -> None:
+        """Ask the autopilot for the streams the companion needs."""
+        r = self.cfg.link.stream_rate_hz
+        for msg_id, rate in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, r),
+                             (mavlink.MAVLINK_MSG_ID_ATTITUDE, r),
+                             (mavlink.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, r),
+                             (mavlink.MAVLINK_MSG_ID_HOME_POSITION, 1.0),
+                             (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0)):
+            self.link.request_message_interval(msg_id, rate)
+
+    def fetch_home(self) -> Home:
+        """Wait for HOME_POSITION (asking with MAV_CMD_REQUEST_MESSAGE); LinkError on timeout."""
+        self.telemetry.home = None
+        deadline = time.monotonic() + self.cfg.link.home_timeout_s
+        while self.telemetry.home is None:
+            try:
+                self.link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                       (mavlink.MAVLINK_MSG_ID_HOME_POSITION,),
+                                       timeout_ap_s=1.0, retries=0)
+            except CommandFailed as exc:
+                log.debug("REQUEST_MESSAGE HOME_POSITION: %s", exc)
+            self.link.wait_for(lambda m: True, ("HOME_POSITION",), 1.0)
+            if time.monotonic() > deadline:
+                raise LinkError("no HOME_POSITION from the autopilot")
+        return self.telemetry.home
+
+    def sync(self, first: bool) -> None:
+        """(Re)synchronise with the autopilot: streams, home, fence, world, forced upload."""
+        self.request_streams()
+        home = self.fetch_home()
+        if self.bus is not None:
+            try:
+                self.bus.set_home(home.lat_deg, home.lon_deg, home.alt_m)
+            except Exception:
+                log.exception("bus set_home failed")
+        fence = None
+        try:
+            fence = self.mission.fence(home)
+        except MissionError as exc:
+            log.warning("no geofence: %s", exc)
+        if first or self.home is None or home != self.home:
+            self.home = home
+            self._build_world(fence)
+        self._need_upload = "first mission" if first else "autopilot re-sync"
+        self._engaged = False
+
+    def _build_world(self, fence: dict | None) -> None:
+        home = self.home
+        pts = [(0.0, 0.0)]
+        deadline = time.monotonic() + self.cfg.link.home_timeout_s
+        while self.telemetry.pose() is None and time.monotonic() < deadline:
+            self.link.poll(0.05)
+        pose = self.telemetry.pose()
+        if pose is not None:
+            pts.append((pose.x_m, pose.y_m))
+        if self.goal_spec is not None:
+            pts.append(self.goal_spec.enu(home))
+        extent = None
+        boxes = []
+        if self.prior_map is not None:
+            g = self.prior_map
+            boxes.append((np.array(g.origin), np.array(g.origin) + [g.width * g.resolution,
+                                                                     g.height * g.resolution]))
+        if fence:
+            for poly in fence.get("inclusion", []) + fence.get("exclusion", []):
+                a = np.asarray(poly, float)
+                boxes.append((a.min(axis=0), a.max(axis=0)))
+        if boxes:
+            extent = (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+        cfg = self.cfg.world
+        self.world = WorldModel.around(pts, cfg, extent)
+        if self.prior_map is not None:
+            self.world.add_prior_map(self.prior_map)
+        if fence and any(fence.values()):
+            self.world.add_fence(fence)
+        log.info("world grid %dx%d at %.2f m, origin %s", self.world.shape[1],
+                 self.world.shape[0], cfg.resolution_m, self.world.origin)
+        self.planner = None
+        if self.goal_spec is not None:
+            self.set_goal_m(*self.goal_spec.enu(home))
+
+    def set_goal_m(self, x_m: float, y_m: float) -> None:
+        """Drive to (x_m, y_m) ENU from now on."""
+        self.goal_m = (float(x_m), float(y_m))
+        self._no_route_since = None
+        self._need_upload = "new goal"
+        if self.world is not None and not self.world.contains_m(x_m, y_m):
+            pose = self.telemetry.pose()
+            pts = [(0.0, 0.0), self.goal_m] + ([(pose.x_m, pose.y_m)] if pose else [])
+            log.warning("goal outside the grid: rebuilding it (sensed map forgotten)")
+            old = self.world
+            self.world = WorldModel.around(pts, self.cfg.world)
+            if self.prior_map is not None:
+                self.world.add_prior_map(self.prior_map)
+            del old
+        self.planner = None
+        self._event("goal", x_m=self.goal_m[0], y_m=self.goal_m[1])
+
+    # --- outputs --------------------------------------------------------------------------
+    def _event(self, kind: str, **fields) -> None:
+        if self.bus is None:
+            return
+        try:
+            self.bus.publish_event(kind, **fields)
+        except Exception:
+            log.exception("bus event failed")
+
+    def state(self) -> dict:
+        """The companion's state as a plain dict (what `planner/state` carries)."""
+        pose = self.telemetry.pose()
+        now = self.link.clock.now_s()
+        out = {
+            "x_m": pose.x_m if pose else None, "y_m": pose.y_m if pose else None,
+            "yaw_rad": pose.yaw_rad if pose else None,
+            "mode": self.telemetry.mode, "armed": self.telemetry.armed,
+            "goal": {"x_m": self.goal_m[0], "y_m": self.goal_m[1]} if self.goal_m else None,
+            "route_age_s": (now - self.route_stamp_s) if self.route_stamp_s is not None else None,
+            "cycle_s": self.cycle_times_s[-1] if self.cycle_times_s else None,
+            "holding": self.holding_reason,
+            "counters": {**self.counters, **dict(self.link.counters),
+                         **(self.world.counters if self.world else {})},
+        }
+        if pose is not None and self.home is not None:
+            out["lat_deg"], out["lon_deg"] = enu_to_geodetic(pose.x_m, pose.y_m, self.home)
+        return out
+
+    def _publish(self) -> None:
+        if self.bus is None:
+            return
+        try:
+            self.bus.publish_state(self.state())
+            if self.world is not None:
+                movers = self.world.movers()
+                self.bus.publish_obstacles({"obstacles": [
+                    {"x_m": t.x_m, "y_m": t.y_m, "radius_m": t.r_m, "seen_unix_s": time.time()}
+                    for t in movers]})
+                self.bus.publish_map(GridMap(self.world.occupied(), self.world.res,
+                                             self.world.origin), self.link.clock.now_s())
+        except Exception:
+            log.exception("bus publish failed")
+
+    def _publish_path(self, points_m) -> None:
+        if self.bus is None:
+            return
+        try:
+            glob = []
+            if self.route is not None and self.world is not None:
+                g = self.world.grid_template()
+                glob = g.cells_to_world(self.route.global_points).tolist()
+            self.bus.publish_path({"points": np.asarray(points_m).tolist(), "global": glob})
+        except Exception:
+            log.exception("bus path failed")
+
+    # --- fail-safes -----------------------------------------------------------------------
+    def hold(self, reason: str) -> None:
+        """Put the rover in HOLD once per reason and say why (STATUSTEXT, event)."""
+        if self.holding_reason == reason and self._hold_sent:
+            return
+        self.holding_reason = reason
+        self.counters["holds"] += 1
+        self._hold_sent = self.control.try_set_mode(HOLD)
+        self.control.say(f"rover-planner HOLD: {reason}")
+        self._event("hold", reason=reason)
+        self._need_upload = "resume after hold"
+
+    def _resume(self) -> None:
+        if self.holding_reason is not None:
+            log.info("resuming after hold (%s)", self.holding_reason)
+            self.holding_reason = None
+            self._hold_sent = False
+
+    def _mode_allows_commands(self) -> bool:
+        mode = self.telemetry.mode
+        if not self._engaged or mode in (None, "AUTO", "HOLD", "INITIALISING"):
+            self._paused_by_mode = None
+            return True
+        if self._paused_by_mode != mode:
+            self._paused_by_mode = mode
+            self.control.say(f"rover-planner paused: mode {mode}", mavlink.MAV_SEVERITY_INFO)
+        return False
+
+    # --- the loop -------------------------------------------------------------------------
+    def run_forever(self) -> int:
+        """Like `run`, but a reached or unreachable goal only ends that goal; runs until stopped."""
+        return self.run(exit_when_done=False)
+
+    def run(self, exit_when_done: bool = True) -> int:
+        """Connect, sync and replan until the goal is reached (0) or unreachable (1)."""
+        self.link.wait_autopilot(self.cfg.link.wait_heartbeat_s)
+        log.info("autopilot sysid %d compid %d", self.link.target.sysid, self.link.target.compid)
+        self.sync(first=True)
+        self._event("started")
+        period = 1.0 / self.cfg.loop.rate_hz
+        next_tick = self.link.clock.now_s()
+        while True:
+            now = self.link.clock.now_s()
+            if now < next_tick:
+                self.link.poll(self.link.clock.wall_for(min(next_tick - now, period)))
+                continue
+            t0 = time.perf_counter()
+            rc = self.cycle()
+            dt = time.perf_counter() - t0
+            self.cycle_times_s.append(dt)
+            del self.cycle_times_s[:-2000]
+            if rc is not None:
+                if exit_when_done:
+                    return rc
+                log.info("goal done (exit code %d); waiting for the next goal", rc)
+                self.goal_m = None
+                self.uploaded_m = None
+            next_tick += period
+            now = self.link.clock.now_s()
+            if now > next_tick:
+                self.counters["cycle_overruns"] += 1
+                next_tick = now  # skip missed ticks, never burst
+            self._publish()
+
+    def cycle(self) -> int | None:
+        """One replanning cycle; returns an exit code when the run is over."""
+        self.counters["cycles"] += 1
+        self.link.poll(0.0)
+        if self.link.take_reboot():
+            self.counters["resyncs"] += 1
+            log.warning("re-synchronising after autopilot reboot / link gap")
+            self.control.say("rover-planner: autopilot re-sync", mavlink.MAV_SEVERITY_INFO)
+            try:
+                self.sync(first=False)
+            except LinkError as exc:
+                log.warning("re-sync failed (%s); will retry", exc)
+                self.link._reboot_pending = True
+                return None
+        while not self._goal_queue.empty():
+            self.set_goal_m(*self._goal_queue.get_nowait())
+        if self.goal_m is None or self.world is None:
+            return None
+        lc = self.cfg.loop
+        now = self.link.clock.now_s()
+        pose = self.telemetry.pose()
+        if pose is None or now - pose.stamp_s > lc.telemetry_max_age_s:
+            self.hold("telemetry stale")
+            return None
+        last_scan = self.world.last_scan_s
+        if last_scan is None or now - last_scan > lc.lidar_max_age_s:
+            self.hold("range sensor stale")
+            return None
+        dist = math.hypot(self.goal_m[0] - pose.x_m, self.goal_m[1] - pose.y_m)
+        if dist <= lc.goal_tolerance_m:
+            self.control.try_set_mode(HOLD)
+            self.control.say("rover-planner: goal reached", mavlink.MAV_SEVERITY_INFO)
+            self._event("goal_reached", x_m=pose.x_m, y_m=pose.y_m)
+            return EXIT_REACHED
+        return self._plan_and_upload(pose, now)
+
+    def _planning_inputs(self, pose):
+        world = self.world
+        grid = world.planning_grid(keep_free_m=[(pose.x_m, pose.y_m), self.goal_m])
+        g0 = world.grid_template()
+        goal_c = g0.world_to_cell(*self.goal_m)
+        goal_cell = g0.cell_of(*goal_c)
+        return grid, goal_cell
+
+    def _plan_and_upload(self, pose, now: float) -> int | None:
+        lc = self.cfg.loop
+        world = self.world
+        g0 = world.grid_template()
+        goal_i, goal_j = g0.cell_of(*g0.world_to_cell(*self.goal_m))
+        if world.static[goal_j, goal_i]:
+            return self._unreachable("goal inside a known obstacle")
+        uploaded_blocked = (self.uploaded_m is not None and not world.route_is_clear(
+            self._remaining_mission(pose), skip_m=world.res * 2))
+        need_grid = (self.planner is None or uploaded_blocked
+                     or now - self._last_grid_s >= lc.grid_update_period_s)
+        try:
+            if need_grid:
+                grid, goal_cell = self._planning_inputs(pose)
+                if self.planner is None:
+                    self.planner = make_planner(grid, goal_cell, self.cfg.planner)
+                else:
+                    self.planner.set_grid(grid)
+                self._last_grid_s = now
+            x_c, y_c = g0.world_to_cell(pose.x_m, pose.y_m)
+            movers = [(*g0.world_to_cell(t.x_m, t.y_m), t.r_m / world.res,
+                       t.vx_mps / world.res, t.vy_mps / world.res) for t in world.movers()]
+            route = self.planner.update(pose=(x_c, y_c, pose.yaw_rad), obstacles=movers,
+                                        now_s=now)
+        except PlanningError as exc:
+            log.info("planner: %s", exc)
+            route = None
+        self.route = route
+        if route is None or not route.found or len(route.points) == 0:
+            self.counters["no_route_cycles"] += 1
+            return self._no_route(now, route.reason if route is not None else "planning error")
+        self.route_stamp_s = route.stamp_s
+        route_m = g0.cells_to_world(route.points)
+        mc = self.cfg.mission
+        wps = routing.waypoints_from_route(
+            route_m, (pose.x_m, pose.y_m), horizon_m=mc.horizon_m, simplify_tol_m=mc.simplify_tol_m,
+            max_spacing_m=mc.max_spacing_m, first_wp_min_m=mc.first_wp_min_m,
+            max_items=mc.max_items)
+        if len(wps) == 0:
+            return None
+        check = np.vstack([[pose.x_m, pose.y_m], wps])
+        if not world.route_is_clear(check, skip_m=world.res * 2):
+            # never upload a route known to be blocked; keep a clear mission in use, else hold
+            self.counters["blocked_routes"] += 1
+            if uploaded_blocked or self.uploaded_m is None or self.holding_reason:
+                return self._no_route(now, "route blocked")
+            return None
+        self._no_route_since = None
+        to_goal = math.hypot(wps[-1][0] - self.goal_m[0], wps[-1][1] - self.goal_m[1]) < world.res or \
+            routing.polyline_length(route_m) <= mc.horizon_m
+        reason = self._upload_reason(pose, wps, now, uploaded_blocked, route)
+        if reason is None:
+            if self.holding_reason is None:
+                self._ensure_moving()
+            return None
+        if not self._mode_allows_commands():
+            return None
+        t_now = self.link.clock.now_s()
+        if (t_now - route.stamp_s > lc.route_max_age_s
+                or t_now - pose.stamp_s > lc.telemetry_max_age_s):
+            self.counters["stale_routes"] += 1
+            log.debug("route %.2f s old (pose %.2f s): not uploaded", t_now - route.stamp_s,
+                      t_now - pose.stamp_s)
+            return None
+        self._upload(wps, reason, to_goal)
+        return None
+
+    def _remaining_mission(self, pose) -> np.ndarray:
+        wps = self.uploaded_m
+        cur = self.telemetry.mission_current
+        k = 0 if cur is None else max(min(cur - 1, len(wps) - 1), 0)
+        return np.vstack([[pose.x_m, pose.y_m], wps[k:]])
+
+    def _upload_reason(self, pose, wps, now, uploaded_blocked, route) -> str | None:
+        lc = self.cfg.loop
+        if self._need_upload:
+            return self._need_upload
+        if self.uploaded_m is None:
+            return "first mission"
+        if uploaded_blocked:
+            return "mission in use blocked"
+        remaining = self._remaining_mission(pose)
+        if now - self._last_upload_s < lc.min_upload_interval_s:
+            return None
+        if not self.uploaded_to_goal and routing.polyline_length(remaining) < lc.end_margin_m:
+            return "extend horizon"
+        new = np.vstack([[pose.x_m, pose.y_m], wps])
+        horizon = lc.deviation_horizon_m
+        if getattr(route, "replanned_global", False):
+            horizon = max(horizon, self.cfg.mission.horizon_m)
+        dev = routing.deviation_m(new, remaining, horizon)
+        if dev > lc.deviation_m:
+            return f"route moved {dev:.2f} m"
+        return None
+
+    def _upload(self, wps, reason: str, to_goal: bool) -> None:
+        items = waypoint_items(wps, self.home)
+        t0 = time.perf_counter()
+        try:
+            self.mission.upload(items)
+            if self.cfg.mission.verify:
+                self.mission.verify(items)
+        except MissionError as exc:
+            self.counters["upload_failures"] += 1
+            log.warning("mission upload failed: %s", exc)
+            return
+        log.info("uploaded %d waypoints (%s) in %.0f ms", len(wps), reason,
+                 1000 * (time.perf_counter() - t0))
+        self.counters["uploads"] += 1
+        self.uploaded_m = np.asarray(items_to_enu(items, self.home))
+        self.uploaded_to_goal = to_goal
+        self._last_upload_s = self.link.clock.now_s()
+        self._need_upload = None
+        try:
+            self.mission.set_current(1)
+        except (MissionError, CommandFailed) as exc:
+            log.warning("set current item: %s", exc)
+        self.telemetry.mission_current = 1
+        self._publish_path(wps)
+        self._event("mission_uploaded", items=len(items), reason=reason)
+        self._resume()
+        self._ensure_moving()
+
+    def _ensure_moving(self) -> None:
+        if not self._mode_allows_commands():
+            return
+        if self.telemetry.mode != "AUTO":
+            if self.control.try_set_mode(AUTO):
+                self._engaged = True
+        else:
+            self._engaged = True
+        if not self.telemetry.armed:
+            if self.cfg.loop.auto_arm:
+                try:
+                    self.control.arm(True)
+                except CommandFailed as exc:
+                    log.warning("arming: %s", exc)
+            elif not self._armed_warned:
+                self._armed_warned = True
+                self.control.say("rover-planner: waiting for arming", mavlink.MAV_SEVERITY_INFO)
+
+    def _no_route(self, now: float, reason: str) -> int | None:
+        if self._no_route_since is None:
+            self._no_route_since = now
+        log.debug("no route: %s", reason)
+        self.hold("no route")
+        if now - self._no_route_since >= self.cfg.loop.unreachable_after_s:
+            return self._unreachable(reason or "no route")
+        return None
+
+    def _unreachable(self, reason: str) -> int:
+        self.control.try_set_mode(HOLD)
+        self.control.say(f"rover-planner: goal unreachable: {reason}", mavlink.MAV_SEVERITY_ERROR)
+        self._event("unreachable", reason=reason)
+        return EXIT_UNREACHABLE

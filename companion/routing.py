@@ -1,0 +1,131 @@
+"""Route geometry for the companion: route -> waypoints, and "has the route changed materially".
+
+Pure functions over ENU metre polylines ((N, 2) arrays), no MAVLink.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def polyline_length(points_m) -> float:
+    """Length in metres of an (N, 2) polyline."""
+    p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+def truncate(points_m, length_m: float) -> np.ndarray:
+    """The first `length_m` metres of a polyline (interpolating the cut point)."""
+    p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy()
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= length_m:
+        return p.copy()
+    k = int(np.searchsorted(cum, length_m))
+    t = (length_m - cum[k - 1]) / max(seg[k - 1], 1e-12)
+    cut = p[k - 1] + (p[k] - p[k - 1]) * t
+    return np.vstack([p[:k], cut])
+
+
+def simplify(points_m, tol_m: float) -> np.ndarray:
+    """Douglas-Peucker simplification keeping both ends (deviation <= tol_m)."""
+    p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if len(p) <= 2 or tol_m <= 0:
+        return p.copy()
+    keep = np.zeros(len(p), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(p) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        d = point_segment_distances(p[a + 1:b], p[a], p[b])
+        k = int(np.argmax(d))
+        if d[k] > tol_m:
+            m = a + 1 + k
+            keep[m] = True
+            stack.append((a, m))
+            stack.append((m, b))
+    return p[keep]
+
+
+def densify(points_m, max_spacing_m: float) -> np.ndarray:
+    """Split every leg longer than `max_spacing_m` into equal parts."""
+    p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy()
+    out = [p[:1]]
+    for a, b in zip(p[:-1], p[1:]):
+        n = max(int(math.ceil(np.hypot(*(b - a)) / max_spacing_m)), 1)
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(a + (b - a) * t)
+    return np.vstack(out)
+
+
+def point_segment_distances(pts, a, b) -> np.ndarray:
+    """Distance of each point of (M, 2) `pts` to the segment a-b."""
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    ab = np.asarray(b, float) - np.asarray(a, float)
+    denom = float(ab @ ab)
+    if denom < 1e-18:
+        return np.hypot(*(pts - a).T)
+    t = np.clip(((pts - a) @ ab) / denom, 0.0, 1.0)
+    proj = np.asarray(a, float) + t[:, None] * ab
+    return np.hypot(*(pts - proj).T)
+
+
+def distances_to_polyline(pts, poly) -> np.ndarray:
+    """Distance of each point of `pts` to the polyline `poly` (inf when it is empty)."""
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    poly = np.asarray(poly, dtype=float).reshape(-1, 2)
+    if len(poly) == 0:
+        return np.full(len(pts), np.inf)
+    if len(poly) == 1:
+        return np.hypot(*(pts - poly[0]).T)
+    return np.min([point_segment_distances(pts, a, b) for a, b in zip(poly[:-1], poly[1:])],
+                  axis=0)
+
+
+def waypoints_from_route(route_m, rover_xy, *, horizon_m: float, simplify_tol_m: float,
+                         max_spacing_m: float, first_wp_min_m: float, max_items: int
+                         ) -> np.ndarray:
+    """Waypoints (ENU m) for the autopilot from a route that starts at the rover.
+
+    The route is cut at `horizon_m`, simplified (Douglas-Peucker, `simplify_tol_m`), legs are
+    split to at most `max_spacing_m`, points closer to the rover than `first_wp_min_m` are
+    dropped (so item 1 lies ahead and is not "reached" at once), and at most `max_items - 1`
+    waypoints are kept (item 0 is home). The last point is kept whenever it lies beyond
+    `first_wp_min_m`. Empty when the whole route lies within `first_wp_min_m` of the rover
+    except its end, which is then the only waypoint.
+    """
+    p = np.asarray(route_m, dtype=float).reshape(-1, 2)
+    if len(p) == 0:
+        return p
+    p = np.vstack([np.asarray(rover_xy, float)[None, :], p])
+    p = truncate(p, horizon_m)
+    p = densify(simplify(p, simplify_tol_m), max_spacing_m)
+    d = np.hypot(*(p - np.asarray(rover_xy, float)).T)
+    ahead = np.nonzero(d >= first_wp_min_m)[0]
+    if len(ahead) == 0:
+        return p[-1:]
+    p = p[ahead[0]:]
+    return p[:max(max_items - 1, 1)]
+
+
+def deviation_m(new_route_m, old_route_m, horizon_m: float) -> float:
+    """Max distance of the new route's first `horizon_m` metres from the old route (metres).
+
+    This is the companion's "material change" measure: the new route is sampled every 0.1 m
+    over its first `horizon_m` metres and compared with the old polyline.
+    """
+    new = truncate(new_route_m, horizon_m)
+    if len(new) == 0:
+        return math.inf
+    samples = densify(new, 0.1)
+    return float(distances_to_polyline(samples, old_route_m).max())

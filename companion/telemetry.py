@@ -1,0 +1,114 @@
+"""The rover as the autopilot reports it: pose in local ENU, mode, armed, mission progress.
+
+Pose comes from GLOBAL_POSITION_INT (position, velocity) and ATTITUDE (yaw), each stamped with
+the autopilot's `time_boot_ms`; the pose's stamp is that of its position. Staleness is judged on
+the autopilot clock (`Link.clock`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+from companion.control import is_armed, mode_name
+from companion.geodesy import Home, hdg_cdeg_to_enu_yaw, int_to_enu, ned_velocity_cms_to_enu_mps, \
+    ned_yaw_to_enu
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Rover pose in local ENU: metres, radians CCW from east, m/s; stamp in autopilot seconds."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    vx_mps: float
+    vy_mps: float
+    stamp_s: float
+
+
+class Telemetry:
+    """Latest state of the autopilot, fed by a `Link`'s message handlers."""
+
+    def __init__(self, link) -> None:
+        self.link = link
+        self.home: Home | None = None
+        self._gpi = None
+        self._yaw_ned: float | None = None
+        self._yaw_stamp_s = -math.inf
+        self.mode: str | None = None
+        self.custom_mode: int | None = None
+        self.armed = False
+        self.mission_current: int | None = None
+        self.mission_total: int | None = None
+        self.last_reached: int | None = None
+        self.statustexts: list[str] = []
+        for t, h in (("GLOBAL_POSITION_INT", self._on_gpi), ("ATTITUDE", self._on_attitude),
+                     ("HOME_POSITION", self._on_home), ("HEARTBEAT", self._on_heartbeat),
+                     ("MISSION_CURRENT", self._on_mission_current),
+                     ("MISSION_ITEM_REACHED", self._on_reached), ("STATUSTEXT", self._on_text)):
+            link.on(t, h)
+
+    def reset(self) -> None:
+        """Forget pose and home (after an autopilot reboot)."""
+        self._gpi = None
+        self._yaw_ned = None
+        self._yaw_stamp_s = -math.inf
+        self.home = None
+
+    def _on_gpi(self, msg) -> None:
+        self._gpi = msg
+
+    def _on_attitude(self, msg) -> None:
+        self._yaw_ned = float(msg.yaw)
+        self._yaw_stamp_s = msg.time_boot_ms / 1000.0
+
+    def _on_home(self, msg) -> None:
+        home = Home.from_int(msg.latitude, msg.longitude, msg.altitude)
+        if self.home is None or (home.lat_deg, home.lon_deg) != (self.home.lat_deg, self.home.lon_deg):
+            log.info("home %.7f %.7f %.1f m", home.lat_deg, home.lon_deg, home.alt_m)
+        self.home = home
+
+    def _on_heartbeat(self, msg) -> None:
+        self.custom_mode = int(msg.custom_mode)
+        self.mode = mode_name(self.custom_mode)
+        self.armed = is_armed(msg)
+
+    def _on_mission_current(self, msg) -> None:
+        self.mission_current = int(msg.seq)
+        total = getattr(msg, "total", None)
+        self.mission_total = int(total) if total not in (None, 65535) else None
+
+    def _on_reached(self, msg) -> None:
+        self.last_reached = int(msg.seq)
+
+    def _on_text(self, msg) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("ascii", "replace")
+        self.statustexts.append(text.rstrip("\x00"))
+        del self.statustexts[:-50]
+        log.info("autopilot says: %s", text)
+
+    def pose(self) -> Pose | None:
+        """Latest pose in ENU (None before home and a position are known)."""
+        if self._gpi is None or self.home is None:
+            return None
+        g = self._gpi
+        x_m, y_m = int_to_enu(g.lat, g.lon, self.home)
+        vx, vy = ned_velocity_cms_to_enu_mps(g.vx, g.vy)
+        stamp_s = g.time_boot_ms / 1000.0
+        if self._yaw_ned is not None and abs(self._yaw_stamp_s - stamp_s) < 1.0:
+            yaw = ned_yaw_to_enu(self._yaw_ned)
+        else:
+            yaw = hdg_cdeg_to_enu_yaw(g.hdg)
+            if yaw is None:
+                yaw = ned_yaw_to_enu(self._yaw_ned) if self._yaw_ned is not None else 0.0
+        return Pose(x_m, y_m, yaw, vx, vy, stamp_s)
+
+    def pose_age_s(self, now_s: float) -> float:
+        """Autopilot seconds since the latest position (inf when none)."""
+        if self._gpi is None:
+            return math.inf
+        return now_s - self._gpi.time_boot_ms / 1000.0

@@ -1,0 +1,148 @@
+"""Link, mission client and control against a MAVLink peer over loopback TCP (no mocks)."""
+
+import pytest
+from mini_autopilot import MiniAutopilot
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion.control import AUTO, Control
+from companion.geodesy import Home
+from companion.link import Link, LinkError
+from companion.mission import FENCE, MissionClient, MissionError, Item, items_to_enu, waypoint_items
+from companion.telemetry import Telemetry
+
+HOME = Home(-35.363262, 149.165237, 584.0)
+KEY = bytes(range(32))
+
+
+@pytest.fixture
+def autopilot(request):
+    kwargs = getattr(request, "param", {})
+    ap = MiniAutopilot(**kwargs)
+    ap.start()
+    yield ap
+    ap.stop()
+
+
+def connect(ap, **kw):
+    link = Link(f"tcp:127.0.0.1:{ap.port}", **kw)
+    link.wait_autopilot(10.0)
+    return link
+
+
+def test_waits_for_autopilot_not_gcs_and_sends_own_heartbeat(autopilot):
+    link = connect(autopilot)
+    try:
+        assert (link.target.sysid, link.target.compid) == (1, 1)
+        link.wait_for(lambda m: True, ("HEARTBEAT",), 1.0)
+        link.poll(1.2)
+        assert autopilot.heard_companion_heartbeat == (1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
+        assert link.counters["other_sources"] > 0      # the GCS's heartbeats were not ours
+    finally:
+        link.close()
+
+
+def test_telemetry_pose_in_enu(autopilot):
+    link = connect(autopilot)
+    try:
+        tel = Telemetry(link)
+        link.wait_for(lambda m: True, ("HOME_POSITION",), 2.0)
+        link.poll(0.5)
+        pose = tel.pose()
+        assert pose is not None
+        assert abs(pose.x_m) < 0.05 and abs(pose.y_m) < 0.05
+        assert abs(pose.yaw_rad) < 1e-3       # ATTITUDE yaw pi/2 (east) -> ENU 0
+        assert link.clock.now_s() > 0 and tel.pose_age_s(link.clock.now_s()) < 1.0
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("autopilot", [{"drop_first_item": True}], indirect=True)
+def test_upload_retries_a_lost_item_then_downloads_the_same(autopilot):
+    link = connect(autopilot)
+    try:
+        mc = MissionClient(link, item_timeout_s=0.3, retries=5)
+        pts = [(float(i), 0.5 * i) for i in range(1, 101)]
+        items = waypoint_items(pts, HOME)
+        mc.upload(items)
+        assert len(autopilot.mission) == 101
+        assert autopilot.rx_items.count(0) == 1 and link.counters["mission_timeouts"] >= 1
+        m1 = autopilot.mission[1]
+        assert m1.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        assert m1.command == mavlink.MAV_CMD_NAV_WAYPOINT
+        mc.verify(items)
+        back = items_to_enu(mc.download(), HOME)
+        assert back[0] == pytest.approx(pts[0], abs=0.02)
+        assert back[-1] == pytest.approx(pts[-1], abs=0.02)
+    finally:
+        link.close()
+
+
+def test_set_current_and_modes(autopilot):
+    link = connect(autopilot)
+    try:
+        MissionClient(link).set_current(3)
+        assert autopilot.current == 3
+        Control(link).set_mode(AUTO)
+        assert autopilot.mode == AUTO
+        assert (mavlink.MAV_CMD_DO_SET_MODE, 1.0, 10.0) in autopilot.commands
+    finally:
+        link.close()
+
+
+def test_fence_download_as_enu_shapes(autopilot):
+    corners = [(0, 0), (20, 0), (20, 20), (0, 20)]
+    ints = [waypoint_items([c], HOME)[1] for c in corners]
+    autopilot.fence = [
+        Item(k, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+             param1=4, x=it.x, y=it.y, mission_type=FENCE) for k, it in enumerate(ints)]
+    link = connect(autopilot)
+    try:
+        fence = MissionClient(link).fence(HOME)
+        assert len(fence["inclusion"]) == 1
+        assert fence["inclusion"][0][2] == pytest.approx((20, 20), abs=0.02)
+    finally:
+        link.close()
+
+
+def test_upload_times_out_without_autopilot_answer(autopilot):
+    link = connect(autopilot)
+    try:
+        autopilot.stop()
+        mc = MissionClient(link, item_timeout_s=0.1, retries=2)
+        with pytest.raises(MissionError, match="timed out"):
+            mc.upload(waypoint_items([(1.0, 1.0)], HOME))
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("autopilot", [{"signing_key": KEY}], indirect=True)
+def test_signing_both_sides_talk_and_unsigned_are_rejected(autopilot):
+    link = connect(autopilot, signing_key=KEY)
+    try:
+        Control(link).set_mode(AUTO)
+        assert autopilot.mode == AUTO
+        assert link.master.mav.signing.goodsig_count > 0
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("autopilot", [{"signing_key": KEY}], indirect=True)
+def test_wrong_key_sees_no_autopilot(autopilot):
+    link = Link(f"tcp:127.0.0.1:{autopilot.port}", signing_key=bytes(32))
+    try:
+        with pytest.raises(LinkError):
+            link.wait_autopilot(1.5)
+        assert link.counters["rejected_unsigned"] + link.counters["bad_frames"] > 0 or \
+            link.master.mav.signing.reject_count + link.master.mav.signing.badsig_count > 0
+    finally:
+        link.close()
+
+
+def test_unsigned_autopilot_rejected_when_signing(autopilot):
+    link = Link(f"tcp:127.0.0.1:{autopilot.port}", signing_key=KEY)
+    try:
+        with pytest.raises(LinkError):
+            link.wait_autopilot(1.0)
+        assert link.master.mav.signing.reject_count > 0
+    finally:
+        link.close()
