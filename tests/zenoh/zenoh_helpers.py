@@ -1,11 +1,11 @@
 """Helpers for the Zenoh tests: free loopback ports, condition waits, a sample collector."""
 
+import collections
 import socket
 import threading
 import time
 
 import pytest
-
 
 
 def free_port() -> int:
@@ -54,12 +54,23 @@ class Proc:
         self.seen = []
         self.p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                   env=env)
+        self.stderr_tail = collections.deque(maxlen=200)
         self._t = threading.Thread(target=self._pump, daemon=True)
         self._t.start()
+        self._te = threading.Thread(target=self._pump_err, daemon=True)
+        self._te.start()
 
     def _pump(self):
         for line in self.p.stdout:
             self.lines.put(line.rstrip("\n"))
+
+    def _pump_err(self):   # drained, so a chatty process never blocks on a full pipe
+        for line in self.p.stderr:
+            self.stderr_tail.append(line.rstrip("\n"))
+
+    def stderr_text(self) -> str:
+        """The last 200 lines the process wrote on stderr."""
+        return "\n".join(self.stderr_tail)
 
     def wait_line(self, prefix, timeout_s=20.0):
         """The first stdout line starting with `prefix`; fails the test after `timeout_s`."""
