@@ -100,8 +100,12 @@ def _compare(out_dir: Path, stem: str, suptitle: str, scenario, panels) -> Path:
     fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.9))
     for ax, (algorithm, label, kwargs) in zip(np.atleast_1d(axes), panels):
         r = plan(scenario.grid, scenario.start, scenario.goal, algorithm=algorithm, **kwargs)
-        title = (f"{label}\nlength {r.length:.2f} cells, nodes computed {r.computed}"
-                 if r.found else f"{label}\nno path ({r.info.get('reason', 'not found')})")
+        if not r.found:
+            title = f"{label}\nno path ({r.info.get('reason', 'not found')})"
+        elif r.computed:
+            title = f"{label}\nlength {r.length:.2f} cells, nodes computed {r.computed}"
+        else:
+            title = f"{label}\nlength {r.length:.2f} cells"
         _draw_map(ax, scenario.grid, title)
         _draw_path(ax, r, label.split(") ", 1)[-1], _COLOURS.get(algorithm, "tab:blue"))
         _draw_ends(ax, scenario.start, scenario.goal)
