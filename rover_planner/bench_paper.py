@@ -284,7 +284,8 @@ def render(obj: dict, console) -> None:
                 ours_peer = _ratio(r.get("ratio_to_peer"))
                 paper_peer = _ratio(r.get("paper_ratio_to_peer"))
             t.add_row(r["algorithm"], paper, _ms(r["median_s"]), _ms(r["p95_s"]), ours_paper,
-                      f"{r['found_rate'] * 100:.0f} %", f"{r['nodes_computed']:.0f}", ours_peer,
+                      f"{r['found_rate'] * 100:.0f} %",
+                      f"{r['nodes_computed']:.0f}" if r["nodes_computed"] else "-", ours_peer,
                       paper_peer)
         console.print(t)
         for r in rows:
