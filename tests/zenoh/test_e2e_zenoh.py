@@ -7,10 +7,9 @@
 
 import json
 import math
+import subprocess
 
 import pytest
-import zenoh
-
 from companion.zenoh_config import open_session
 
 from zenoh_helpers import Collector, Proc, free_port, rover_planner, wait_until
@@ -76,3 +75,60 @@ def test_goal_over_zenoh_redirects_a_running_rover(tmp_path):
     assert res["collisions"] == 0
     assert math.hypot(res["final_x_m"] - new_goal[0], res["final_y_m"] - new_goal[1]) < 0.75
     assert not res["reached_goal"]     # it never went to the world's own goal (15, 15)
+
+
+WORLD = """
+[world]
+size_m = [20.0, 20.0]
+resolution_m = 0.25
+[home]
+lat_deg = -35.363262
+lon_deg = 149.165237
+alt_m = 584.0
+[rover]
+x_m = {x_m}
+y_m = 2.0
+yaw_deg = 0.0
+radius_m = 0.3
+max_speed_mps = 2.0
+"""
+
+
+def test_fleet_of_three_through_one_router(tmp_path):
+    """Companions start before the router (they retry), join it as clients; watch sees all."""
+    router_ep = f"tcp/127.0.0.1:{free_port()}"
+    procs = []
+    try:
+        sim_ports = {}
+        for sysid in (1, 2, 3):
+            world = tmp_path / f"w{sysid}.toml"
+            world.write_text(WORLD.format(x_m=2.0 + 3.0 * sysid))
+            sim_ports[sysid] = free_port()
+            procs.append(_sim(sim_ports[sysid], sysid, world, tmp_path / f"r{sysid}.json"))
+            procs[-1].wait_line("ready")
+        for sysid in (1, 2, 3):
+            procs.append(_companion(sim_ports[sysid], "--zenoh-mode", "client",
+                                    "--zenoh-connect", router_ep))
+        router = Proc(rover_planner("router", "--listen", router_ep))
+        procs.append(router)
+        router.wait_line("ready router")
+
+        def three():
+            res = subprocess.run(
+                rover_planner("watch", "--zenoh-mode", "client", "--connect", router_ep,
+                              "--once", "--json", "--timeout-s", "3"),
+                capture_output=True, text=True, timeout=60)
+            out = json.loads(res.stdout) if res.stdout.strip() else {"rovers": {}}
+            return out if set(out["rovers"]) == {"1", "2", "3"} else None
+        out = wait_until(three, timeout_s=60.0, step_s=0.5, what="watch seeing rovers 1, 2, 3")
+        for sysid in (1, 2, 3):
+            st = out["rovers"][str(sysid)]
+            assert st["schema"] == 1 and st["sysid"] == sysid
+            assert st["x_m"] == pytest.approx(2.0 + 3.0 * sysid, abs=0.2)
+        for p in procs[3:6]:
+            assert p.p.poll() is None, p.stderr_text()[-2000:]
+        # SIGTERM closes each companion's bus: they exit 0 instead of hanging at exit
+        assert [p.stop() for p in procs[3:6]] == [0, 0, 0]
+    finally:
+        for p in reversed(procs):
+            p.__exit__(None, None, None)
