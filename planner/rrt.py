@@ -229,10 +229,6 @@ def densify(free: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
     return np.asarray(smooth, dtype=float).reshape(-1, 2)
 
 
-def _seeds(seed: int | None) -> np.random.Generator:
-    return np.random.default_rng(seed)
-
-
 def solve_rrt(grid: GridMap, start, goal, *, obstacles=(), seed: int | None = None,
               should_stop: Callable[[], bool] | None = None, max_expansions: int | None = None,
               params: RRTParams | None = None) -> PlanResult:
@@ -259,7 +255,7 @@ def solve_rrt(grid: GridMap, start, goal, *, obstacles=(), seed: int | None = No
     n_nodes = 1
     n_walk = 2 * (int(math.ceil(max(p.step_size, p.goal_tolerance))) * 2 + 2) + 8
     buf = np.empty((n_walk, 2), dtype=np.int64)
-    rng = _seeds(seed)
+    rng = np.random.default_rng(seed)
     goal_idx = -1
     done = 0
     if (sx, sy) == (gx, gy):
