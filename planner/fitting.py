@@ -22,9 +22,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from planner.grid import GridMap
-from planner.metrics import clearance_profile
+from planner.metrics import CLEARANCE_SEARCH_CELLS, polyline_min_clearance
 from planner.obstacles import obstacle_array
 
 
@@ -72,6 +73,36 @@ def fit_segment(points, degree: int = 3) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def _fit_pinned(p, degree):
+    """fit_segment's arithmetic for the hot loop (n >= 3, degree >= 2, n - 2 >= degree - 1)."""
+    n = p.shape[0]
+    s = np.zeros(n)
+    for k in range(1, n):
+        s[k] = s[k - 1] + math.sqrt((p[k, 0] - p[k - 1, 0]) ** 2 + (p[k, 1] - p[k - 1, 1]) ** 2)
+    out = p.copy()
+    if s[-1] <= 1e-12:
+        return out
+    free = degree - 1
+    a = np.empty((n - 2, free))
+    r = np.empty((n - 2, 2))
+    for k in range(1, n - 1):
+        u = s[k] / s[-1]
+        b = u * (1.0 - u)
+        for c in range(free):
+            a[k - 1, c] = b
+            b *= u
+        r[k - 1, 0] = p[k, 0] - (p[0, 0] + u * (p[-1, 0] - p[0, 0]))
+        r[k - 1, 1] = p[k, 1] - (p[0, 1] + u * (p[-1, 1] - p[0, 1]))
+    coef = np.linalg.lstsq(a, r)[0]
+    fit = a @ coef
+    for k in range(1, n - 1):
+        u = s[k] / s[-1]
+        out[k, 0] = p[0, 0] + u * (p[-1, 0] - p[0, 0]) + fit[k - 1, 0]
+        out[k, 1] = p[0, 1] + u * (p[-1, 1] - p[0, 1]) + fit[k - 1, 1]
+    return out
+
+
 def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = None,
              obstacles=None, spacing: float = 0.1, merge_cells: float = 0.0,
              max_deviation_cells: float = math.inf, min_points: int = 4) -> FitResult:
@@ -99,8 +130,13 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     cuts.append(n - 1)
     obstacles = obstacle_array(obstacles)
     check = grid is not None or len(obstacles) > 0
-    floor = (float(clearance_profile(p, grid, obstacles, spacing).min()) if check
-             else math.inf)
+    occ = grid.occupied if grid is not None else np.zeros((1, 1), dtype=bool)
+
+    def clearance(q) -> float:
+        return float(polyline_min_clearance(occ, grid is not None, q, obstacles, spacing,
+                                            CLEARANCE_SEARCH_CELLS))
+
+    floor = clearance(p) if check else math.inf
     out = p.copy()
     counts = [0, 0]
 
@@ -109,10 +145,12 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
             if z - a + 1 >= 3:
                 counts[1] += 1
             return
-        seg = fit_segment(p[a:z + 1], degree)
-        ok = float(np.hypot(*(seg - p[a:z + 1]).T).max()) <= max_deviation_cells
+        piece = p[a:z + 1]
+        seg = (_fit_pinned(piece, degree) if degree >= 2 and len(piece) - 2 >= degree - 1
+               else fit_segment(piece, degree))
+        ok = float(np.hypot(*(seg - piece).T).max()) <= max_deviation_cells
         if ok and check:
-            ok = clearance_profile(seg, grid, obstacles, spacing).min() >= floor - 1e-9
+            ok = clearance(seg) >= floor - 1e-9
         if ok:
             out[a:z + 1] = seg
             counts[0] += 1

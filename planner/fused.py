@@ -55,9 +55,11 @@ class FusedParams:
     the radius of the range judgment. `iteration_k`: K of eq. 11. `local_window_points`:
     interval points ahead that `FusedPlanner.update` runs the APF over (None = the whole
     route, as `solve_fused` does). `fit_degree`: polynomial degree of the fit (1 = chords).
-    `fit`: whether to fit at all. `fallback`: whether to detour with A* round obstacles the
-    APF cannot pass. `raster_margin_cells`: extra radius when rasterising circles for that
-    detour. `off_path_cells`: a robot farther than this from its global path replans.
+    `fit`: whether to fit at all. `fit_merge_cells`: turning points closer than this along the
+    route are fitted as one segment (a staircase of grid moves is one bend, not many);
+    `fit_max_deviation_cells`: a fit straying farther from its points is split. `fallback`:
+    whether to detour with A* round obstacles the APF cannot pass. `raster_margin_cells`:
+    extra radius when rasterising circles for that detour. `off_path_cells`: a robot farther than this from its global path replans.
     `global_algorithm`: "improved-astar" (paper) or any grid search `plan` knows.
     `apf`: gains and limits of the improved APF (its robot radius, R and K are taken from here).
     """
@@ -68,8 +70,8 @@ class FusedParams:
     interval_cells: float = 2.0
     iteration_k: int = 10
     local_window_points: int | None = 8
-    fit_degree: int = 4
-    fit_merge_cells: float = 4.0
+    fit_degree: int = 3
+    fit_merge_cells: float = 6.0
     fit_max_deviation_cells: float = 0.75
     fit: bool = True
     fallback: bool = True

@@ -129,6 +129,34 @@ def points_clearance(occ, pts, obs, rmax):
     return out
 
 
+@njit(cache=True)
+def polyline_min_clearance(occ, use_grid, pts, obs, spacing, rmax):
+    """Smallest clearance (cells) at points every <= `spacing` along the polyline `pts`:
+    to blocked/off-map cells of `occ` when `use_grid` (capped at rmax), and circle edges."""
+    best = np.inf
+    n = pts.shape[0]
+    for k in range(n):
+        if k == 0:
+            steps = 1
+            ax, ay, dx, dy = pts[0, 0], pts[0, 1], 0.0, 0.0
+        else:
+            ax, ay = pts[k - 1, 0], pts[k - 1, 1]
+            dx, dy = pts[k, 0] - ax, pts[k, 1] - ay
+            steps = max(1, int(math.ceil(math.sqrt(dx * dx + dy * dy) / spacing)))
+        for q in range(1 if k > 0 else 0, steps + 1 if k > 0 else 1):
+            t = q / steps
+            px = ax + dx * t
+            py = ay + dy * t
+            c = static_clearance_at(occ, px, py, rmax) if use_grid else np.inf
+            for m in range(obs.shape[0]):
+                d = math.sqrt((px - obs[m, 0]) ** 2 + (py - obs[m, 1]) ** 2) - obs[m, 2]
+                if d < c:
+                    c = d
+            if c < best:
+                best = c
+    return best
+
+
 def densify(path, spacing: float = 0.1) -> np.ndarray:
     """The polyline resampled so that no two consecutive points are more than `spacing` cells
     apart (the original vertices are kept)."""
