@@ -8,6 +8,7 @@ conversions so that it never imports `companion` (it is the world, not the plann
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -25,14 +26,44 @@ class Home:
     alt_m: float = 0.0
 
 
+LINEAR_RANGE_M = 200.0   # within this of home the linearised map is exact to < 1 cm
+
+
+@functools.lru_cache(maxsize=64)
+def _jacobian(home: Home) -> tuple[float, float, float, float]:
+    """d(lat, lon)/d(east, north) in degrees per metre at home, from pymap3d (central differences)."""
+    h = 1.0
+    le, oe, _ = pymap3d.enu2geodetic(h, 0.0, 0.0, home.lat_deg, home.lon_deg, home.alt_m)
+    lw, ow, _ = pymap3d.enu2geodetic(-h, 0.0, 0.0, home.lat_deg, home.lon_deg, home.alt_m)
+    ln, on, _ = pymap3d.enu2geodetic(0.0, h, 0.0, home.lat_deg, home.lon_deg, home.alt_m)
+    ls, os_, _ = pymap3d.enu2geodetic(0.0, -h, 0.0, home.lat_deg, home.lon_deg, home.alt_m)
+    return ((le - lw) / 2 / h, (ln - ls) / 2 / h, (oe - ow) / 2 / h, (on - os_) / 2 / h)
+
+
 def enu_to_geodetic(x_m: float, y_m: float, home: Home) -> tuple[float, float]:
-    """Local ENU metres (x_m east, y_m north) around `home` -> (lat_deg, lon_deg) on home's plane."""
+    """Local ENU metres (x_m east, y_m north) around `home` -> (lat_deg, lon_deg) on home's plane.
+
+    Near home (LINEAR_RANGE_M) this is pymap3d's map linearised at home (telemetry is sent at
+    tens of Hz at speed-up; the full geodetic inverse costs about a millisecond), beyond it
+    pymap3d itself.
+    """
+    if abs(x_m) < LINEAR_RANGE_M and abs(y_m) < LINEAR_RANGE_M:
+        dlat_e, dlat_n, dlon_e, dlon_n = _jacobian(home)
+        return (home.lat_deg + dlat_e * x_m + dlat_n * y_m,
+                home.lon_deg + dlon_e * x_m + dlon_n * y_m)
     lat, lon, _h = pymap3d.enu2geodetic(x_m, y_m, 0.0, home.lat_deg, home.lon_deg, home.alt_m)
     return float(lat), float(lon)
 
 
 def geodetic_to_enu(lat_deg: float, lon_deg: float, home: Home) -> tuple[float, float]:
     """(lat_deg, lon_deg) -> local ENU metres (x_m east, y_m north) on home's plane."""
+    dlat_e, dlat_n, dlon_e, dlon_n = _jacobian(home)
+    det = dlat_e * dlon_n - dlat_n * dlon_e
+    dlat, dlon = lat_deg - home.lat_deg, lon_deg - home.lon_deg
+    x = (dlon_n * dlat - dlat_n * dlon) / det
+    y = (-dlon_e * dlat + dlat_e * dlon) / det
+    if abs(x) < LINEAR_RANGE_M and abs(y) < LINEAR_RANGE_M:
+        return x, y
     e, n, _u = pymap3d.geodetic2enu(lat_deg, lon_deg, home.alt_m, home.lat_deg, home.lon_deg,
                                     home.alt_m)
     return float(e), float(n)

@@ -43,6 +43,9 @@ class Scene:
         self._static_counted = False
         self._mover_contact = np.zeros(len(self.mover_r), bool)
         self._mover_counted = np.zeros(len(self.mover_r), bool)
+        self._static_clear_now = self._static_clearance()
+        self._pairs: tuple[np.ndarray, np.ndarray] | None = None
+        self._mover_phase = 0
         self._update_figures(moving=False)
 
     @property
@@ -53,7 +56,7 @@ class Scene:
 
     def clearance_m(self) -> float:
         """The rover edge's distance to the nearest obstacle edge (static, border or mover) now."""
-        return min(self._static_clearance(), self._mover_clearances().min(initial=math.inf))
+        return min(self._static_clear_now, self._mover_clearances().min(initial=math.inf))
 
     def _static_clearance(self, x_m: float | None = None, y_m: float | None = None) -> float:
         x = self.rover.x_m if x_m is None else x_m
@@ -71,12 +74,17 @@ class Scene:
         """Advance rover and movers by dt_s seconds and update collisions and clearance."""
         old = self.rover
         new = step(old, command, dt_s, limits)
-        new_clear = self._static_clearance(new.x_m, new.y_m)
-        if new_clear < -MAX_PENETRATION_M and new_clear < self._static_clearance():
-            new = RoverState(old.x_m, old.y_m, new.yaw_rad, 0.0, new.yaw_rate_rps)  # blocked
+        if new.x_m != old.x_m or new.y_m != old.y_m:
+            new_clear = self._static_clearance(new.x_m, new.y_m)
+            if new_clear < -MAX_PENETRATION_M and new_clear < self._static_clear_now:
+                new = RoverState(old.x_m, old.y_m, new.yaw_rad, 0.0, new.yaw_rate_rps)  # blocked
+            else:
+                self._static_clear_now = new_clear
         self.path_length_m += math.hypot(new.x_m - old.x_m, new.y_m - old.y_m)
         self.rover = new
-        self._step_movers(dt_s)
+        self._mover_phase ^= 1
+        if self._mover_phase:      # movers step at half the physics rate (they are slow)
+            self._step_movers(2 * dt_s)
         self._update_figures(moving=abs(new.speed_mps) > MOVING_MPS)
 
     def _step_movers(self, dt_s: float) -> None:
@@ -88,41 +96,43 @@ class Scene:
         rp = np.array([self.rover.x_m, self.rover.y_m])
         cand = p + v * dt_s
         # static obstacles and border: reflect when the next position would touch
-        sd, normal = self.static.signed_distance(cand)
+        sd, normal = self.static.field_distance(cand)
         vn = np.einsum("ij,ij->i", v, normal)
         hit = (sd < r) & (vn < 0)
-        v[hit] -= 2 * vn[hit, None] * normal[hit]
+        if hit.any():
+            v[hit] -= 2 * vn[hit, None] * normal[hit]
         # the rover: bounce like off a moving wall, keep the gap
         rel = cand - rp
         dist = np.hypot(rel[:, 0], rel[:, 1])
         nr = rel / np.maximum(dist, 1e-9)[:, None]
         vrel = np.einsum("ij,ij->i", v - rv, nr)
-        near = dist < r + self.rover_radius_m + 0.02
-        bump = near & (vrel < 0)
-        v[bump] -= 2 * vrel[bump, None] * nr[bump]
+        bump = (dist < r + self.rover_radius_m + 0.02) & (vrel < 0)
+        if bump.any():
+            v[bump] -= 2 * vrel[bump, None] * nr[bump]
         # each other: equal masses, swap the normal components when approaching
         if n > 1:
-            d = cand[:, None, :] - cand[None, :, :]
-            dd = np.hypot(d[..., 0], d[..., 1])
-            rr = r[:, None] + r[None, :]
-            ii, jj = np.nonzero(np.triu(dd < rr, 1))
-            for i, j in zip(ii, jj):
-                nij = d[i, j] / max(dd[i, j], 1e-9)
-                approach = np.dot(v[i] - v[j], nij)
+            if self._pairs is None:
+                self._pairs = np.triu_indices(n, 1)
+            a, b = self._pairs
+            d = cand[a] - cand[b]
+            dd = np.hypot(d[:, 0], d[:, 1])
+            for k in np.nonzero(dd < r[a] + r[b])[0]:
+                i, j = a[k], b[k]
+                nij = d[k] / max(dd[k], 1e-9)
+                approach = float(np.dot(v[i] - v[j], nij))
                 if approach < 0:
                     v[i] -= approach * nij
                     v[j] += approach * nij
         new = p + v * dt_s
         rel = new - rp
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        blocked = (dist < r + self.rover_radius_m) & (dist < np.hypot(*(p - rp).T))
-        sd_new, _ = self.static.signed_distance(new)
-        blocked |= (sd_new < r) & (sd_new < sd)   # would dig into a wall: wait a step
+        dist_new = np.hypot(rel[:, 0], rel[:, 1])
+        old = p - rp
+        blocked = (dist_new < r + self.rover_radius_m) & (dist_new < np.hypot(old[:, 0], old[:, 1]))
         new[blocked] = p[blocked]
         self.mover_pos = new
 
     def _update_figures(self, moving: bool) -> None:
-        static_clear = self._static_clearance()
+        static_clear = self._static_clear_now
         mover_clear = self._mover_clearances()
         static_hit = static_clear < 0
         mover_hit = mover_clear < 0

@@ -473,6 +473,56 @@ class StaticWorld:
             normal = np.where(better[:, None], nj, normal)
         return best, normal
 
+    def _build_field(self) -> None:
+        """Sample the signed distance on a fine grid once, for cheap vectorised mover queries."""
+        sx, sy = self.size_m
+        step = min(0.05, self.resolution_m / 2)
+        while (sx / step) * (sy / step) > 400_000:
+            step *= 2
+        nx, ny = int(math.ceil(sx / step)) + 1, int(math.ceil(sy / step)) + 1
+        xs, ys = np.arange(nx) * step, np.arange(ny) * step
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        saved = self._cell_boxes
+        self._cell_boxes = None          # grid-file cells go through a distance transform below
+        field = np.concatenate([self.signed_distance(pts[k:k + 8192])[0]
+                                for k in range(0, len(pts), 8192)]).reshape(ny, nx)
+        self._cell_boxes = saved
+        if saved is not None:
+            from scipy import ndimage
+
+            up = int(round(self.resolution_m / step))
+            occ = np.kron(self.grid_cells, np.ones((up, up), bool))
+            occ = np.pad(occ, ((0, max(0, ny - occ.shape[0])), (0, max(0, nx - occ.shape[1]))))
+            occ = occ[:ny, :nx]
+            outside = ndimage.distance_transform_edt(~occ) * step
+            inside = ndimage.distance_transform_edt(occ) * step
+            field = np.minimum(field, np.where(occ, -inside, outside) - step / 2)
+        self._field = field
+        self._field_step = step
+        gy_, gx_ = np.gradient(field, step)
+        norm = np.maximum(np.hypot(gx_, gy_), 1e-9)
+        self._field_nx, self._field_ny = gx_ / norm, gy_ / norm
+
+    def field_distance(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Like `signed_distance`, interpolated from the precomputed field (within a few mm)."""
+        if not hasattr(self, "_field"):
+            self._build_field()
+        p = np.asarray(points_m, float).reshape(-1, 2)
+        f, step = self._field, self._field_step
+        fx = np.clip(p[:, 0] / step, 0, f.shape[1] - 1.000001)
+        fy = np.clip(p[:, 1] / step, 0, f.shape[0] - 1.000001)
+        i, j = fx.astype(np.intp), fy.astype(np.intp)
+        tx, ty = fx - i, fy - j
+        d = (f[j, i] * (1 - tx) * (1 - ty) + f[j, i + 1] * tx * (1 - ty)
+             + f[j + 1, i] * (1 - tx) * ty + f[j + 1, i + 1] * tx * ty)
+        ii, jj = np.rint(fx).astype(np.intp), np.rint(fy).astype(np.intp)
+        normal = np.column_stack([self._field_nx[jj, ii], self._field_ny[jj, ii]])
+        outside = (p[:, 0] < 0) | (p[:, 0] > self.size_m[0]) | (p[:, 1] < 0) | (p[:, 1] > self.size_m[1])
+        if outside.any():
+            d[outside], normal[outside] = self.signed_distance(p[outside])
+        return d, normal
+
     def is_free_disc(self, x_m: float, y_m: float, radius_m: float) -> bool:
         """True when a disc of radius_m at (x_m, y_m) touches no static obstacle nor the border."""
         d, _ = self.signed_distance(np.array([[x_m, y_m]]))
