@@ -277,4 +277,6 @@ def solve_rrt(grid: GridMap, start, goal, *, obstacles=(), seed: int | None = No
     waypoints = nodes[branch[::-1]]
     path = densify(free, waypoints)
     return PlanResult(True, path, path_length(path), expanded=n_nodes, computed=done,
-                      algorithm="rrt", info={"tree_nodes": n_nodes, "waypoints": waypoints.tolist()})
+                      algorithm="rrt",
+                      info={"tree_nodes": n_nodes, "waypoints": waypoints.tolist(),
+                            "tree": nodes[:n_nodes].copy(), "tree_parents": parents[:n_nodes].copy()})

@@ -20,6 +20,9 @@ _COLOURS = {
     "rrt": "tab:orange", "aco": "tab:brown",
 }
 
+#: what `PlanResult.computed` counts, where it is not the paper's "nodes computed"
+_COUNTED = {"rrt": "samples drawn", "aco": "neighbour evaluations"}
+
 
 def _pyplot():
     import matplotlib
@@ -73,6 +76,15 @@ def _draw_path(ax, result: PlanResult, label: str, colour: str, marker: str | No
         ax.plot([], [], color=colour, lw=1.8, ls="--", label=f"{label}: no path")
 
 
+def _draw_tree(ax, nodes, parents) -> None:
+    from matplotlib.collections import LineCollection
+
+    nodes = np.asarray(nodes)
+    segs = [(nodes[k], nodes[p]) for k, p in enumerate(parents) if p >= 0]
+    ax.add_collection(LineCollection(segs, colors="navajowhite", linewidths=0.8, zorder=3,
+                                     label="RRT tree"))
+
+
 def _draw_obstacles(ax, obstacles, label: str = "dynamic obstacles") -> None:
     from matplotlib.patches import Circle
 
@@ -103,11 +115,18 @@ def _compare(out_dir: Path, stem: str, suptitle: str, scenario, panels) -> Path:
         if not r.found:
             title = f"{label}\nno path ({r.info.get('reason', 'not found')})"
         elif r.computed:
-            title = f"{label}\nlength {r.length:.2f} cells, nodes computed {r.computed}"
+            what = _COUNTED.get(algorithm, "nodes computed")
+            title = f"{label}\nlength {r.length:.2f} cells, {what} {r.computed}"
         else:
             title = f"{label}\nlength {r.length:.2f} cells"
         _draw_map(ax, scenario.grid, title)
+        if "tree" in r.info:
+            _draw_tree(ax, r.info["tree"], r.info["tree_parents"])
         _draw_path(ax, r, label.split(") ", 1)[-1], _COLOURS.get(algorithm, "tab:blue"))
+        if r.info.get("waypoints"):
+            wp = np.asarray(r.info["waypoints"])
+            ax.plot(wp[:, 0], wp[:, 1], ls="none", marker="o", ms=3, color="tab:red",
+                    label="RRT nodes on the path", zorder=5)
         _draw_ends(ax, scenario.start, scenario.goal)
         _legend(ax)
     fig.suptitle(suptitle, fontsize=11)
