@@ -40,7 +40,8 @@ class ACOParams:
     `beta` (>= 0) weigh pheromone and heuristic; `rho` in (0, 1] is the evaporation rate;
     `q` (> 0) the pheromone deposited per tour (divided by its length in cells); `tau0`
     (> 0) the initial pheromone on every move; `max_steps` caps one ant's walk (cells; 0 means
-    the number of cells of the map).
+    the smaller of the map's cell count and 10 x (width + height), which bounds memory on
+    large maps).
     """
 
     n_ants: int = 20
@@ -204,7 +205,7 @@ def solve_aco(grid: GridMap, start, goal, *, obstacles=(), seed: int | None = No
     dist[gy, gx] = 0.5
     eta_beta = (1.0 / dist) ** p.beta
     tau = np.full((h, w, 8), float(p.tau0))
-    max_steps = int(p.max_steps) if p.max_steps else h * w
+    max_steps = int(p.max_steps) if p.max_steps else min(h * w, 10 * (h + w))
     tours = np.zeros((p.n_ants, max_steps + 1, 2), dtype=np.int64)
     tour_len = np.zeros(p.n_ants, dtype=np.int64)
     tour_cost = np.zeros(p.n_ants)
