@@ -72,7 +72,9 @@ TIME_CLAIMS = (
               "paper-fig12a", "improved-astar", "astar", 0.437, 0.639, -31.6),
     TimeClaim("table1-b", "Table 1: traditional vs improved A* (Fig. 12(b) map)",
               "paper-fig12b", "improved-astar", "astar", 0.437, 0.639, -31.6),
-    TimeClaim("table2", "Table 2: bidirectional vs improved A* (Fig. 13 map)", "paper-fig13",
+    TimeClaim("table2", "Table 2: bidirectional vs improved A* (Fig. 13 map; the paper's table "
+              "swaps its row labels, its text and row values give bidirectional 0.542 s)",
+              "paper-fig13",
               "improved-astar", "bidirectional-astar", 0.437, 0.542, -19.4),
     TimeClaim("table3-rrt", "Table 3: fused vs RRT (Fig. 18 map)", "paper-fig18", "fused", "rrt",
               0.857, 3.124, -72.6),
