@@ -172,6 +172,25 @@ def heap_pop(hf, hg, hv, n):
     return top
 
 
+@njit(cache=True)
+def move_deltas():
+    """(dx, dy) of the 8 moves, in the order of `neighbour_tables`."""
+    return (np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64),
+            np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64))
+
+
+@njit(cache=True, inline="always")
+def heuristic_xy(dx, dy, octile):
+    """Euclidean (or octile) distance of a cell offset (dx, dy) in cells."""
+    dx = abs(dx)
+    dy = abs(dy)
+    if octile:
+        if dx > dy:
+            return dx + (1.4142135623730951 - 1.0) * dy
+        return dy + (1.4142135623730951 - 1.0) * dx
+    return math.sqrt(dx * dx + dy * dy)
+
+
 @njit(cache=True, inline="always")
 def _heuristic(v, wp, gx, gy, octile):
     dx = abs(v % wp - gx)
@@ -194,6 +213,7 @@ def search_kernel(free, wp, goal, octile, weighted, height, weight,
     When `weighted`, a move u->v costs step * (1 + weight * (height[u] + height[v]) / 20).
     """
     off, ca, cb, cost = neighbour_tables(wp)
+    mdx, mdy = move_deltas()
     gx = goal % wp
     gy = goal // wp
     n = state[0]
@@ -224,6 +244,8 @@ def search_kernel(free, wp, goal, octile, weighted, height, weight,
             status = 1
             break
         gu = g[u]
+        rx = u % wp - gx
+        ry = u // wp - gy
         for k in range(8):
             v = u + off[k]
             if free[v] == 0 or closed[v]:
@@ -240,7 +262,8 @@ def search_kernel(free, wp, goal, octile, weighted, height, weight,
                     computed += 1
                 g[v] = ng
                 parent[v] = u
-                heap_push(hf, hg, hv, n, ng + _heuristic(v, wp, gx, gy, octile), ng, v)
+                heap_push(hf, hg, hv, n, ng + heuristic_xy(rx + mdx[k], ry + mdy[k], octile),
+                          ng, v)
                 n += 1
     state[0] = n
     state[1] = expanded
