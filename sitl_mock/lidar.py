@@ -36,7 +36,7 @@ class Lidar:
         self.resolution_m = float(resolution_m)
         self.size_m = (float(size_m[0]), float(size_m[1]))
         self.max_range_m = float(max_range_m)
-        step = max(self.resolution_m / 2.0, 0.02)
+        step = max(self.resolution_m / 2.0, 0.1)   # the hit cell's entry is exact anyway
         self._t = np.arange(step / 2, self.max_range_m + step, step)  # sample distances
         self._body = np.radians(_RAY_BODY_DEG)
 
