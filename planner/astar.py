@@ -145,30 +145,44 @@ def heap_push(hf, hg, hv, n, f, gval, v):
 
 @njit(cache=True)
 def heap_pop(hf, hg, hv, n):
-    """Remove the top of the heap of size n (> 0); returns its node (the heap shrinks to n-1)."""
+    """Remove the top of the heap of size n (> 0); returns its node (the heap shrinks to n-1).
+
+    Bottom-up: the hole at the root walks down to a leaf along the better child (chosen
+    without a branch, so the CPU does not mispredict it), then the last entry is sifted up
+    from there (usually a step or two: it came from the bottom).
+    """
     top = hv[0]
     n -= 1
-    if n > 0:
-        f = hf[n]
-        gval = hg[n]
-        v = hv[n]
-        i = 0
-        while True:
-            c = 2 * i + 1
-            if c >= n:
-                break
-            if c + 1 < n and _before(hf[c + 1], hg[c + 1], hf[c], hg[c]):
-                c += 1
-            if _before(hf[c], hg[c], f, gval):
-                hf[i] = hf[c]
-                hg[i] = hg[c]
-                hv[i] = hv[c]
-                i = c
-            else:
-                break
-        hf[i] = f
-        hg[i] = gval
-        hv[i] = v
+    if n == 0:
+        return top
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c + 1 < n:
+            fa = hf[c + 1]
+            fb = hf[c]
+            c += np.int64((fa < fb) | ((fa == fb) & (hg[c + 1] > hg[c])))
+        elif c >= n:
+            break
+        hf[i] = hf[c]
+        hg[i] = hg[c]
+        hv[i] = hv[c]
+        i = c
+    f = hf[n]
+    gval = hg[n]
+    v = hv[n]
+    while i > 0:
+        p = (i - 1) >> 1
+        if _before(f, gval, hf[p], hg[p]):
+            hf[i] = hf[p]
+            hg[i] = hg[p]
+            hv[i] = hv[p]
+            i = p
+        else:
+            break
+    hf[i] = f
+    hg[i] = gval
+    hv[i] = v
     return top
 
 
