@@ -31,7 +31,8 @@ from planner.obstacles import obstacle_array
 
 @dataclass(frozen=True)
 class FitResult:
-    """`points` (N, 2) the fitted path (same count and order as the input); `fitted` and
+    """`points` (N, 2) the fitted path (the input's points in order, fewer only when kinks were
+    pruned); `fitted` and
     `kept` count the segments that were smoothed and those kept because the fit would have
     lost clearance (segments too short to fit count in neither); `min_clearance_cells` is the
     unfitted path's clearance the fit had to keep (inf without a grid or obstacles)."""
@@ -105,7 +106,8 @@ def _fit_pinned(p, degree):
 
 def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = None,
              obstacles=None, spacing: float = 0.1, merge_cells: float = 0.0,
-             max_deviation_cells: float = math.inf, min_points: int = 4) -> FitResult:
+             max_deviation_cells: float = math.inf, min_points: int = 4,
+             prune_turn_rad: float | None = None) -> FitResult:
     """Fit each segment of `points` between consecutive `breaks` (sorted point indices; the
     first and last point are always breaks; default: none in between).
 
@@ -114,7 +116,9 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     deviates at most `max_deviation_cells` from its points and, with `grid` and/or `obstacles`
     (circles in cells), keeps the unfitted path's minimum clearance (sampled every `spacing`
     cells); otherwise it is split at its middle point and the halves are tried, down to
-    `min_points` points, below which a segment is kept as it was.
+    `min_points` points, below which a segment is kept as it was. With `prune_turn_rad`, kinks
+    sharper than that are then removed where the chord keeps the clearance (`prune_kinks`), so
+    the result may have fewer points than the input.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     n = len(p)
@@ -164,4 +168,32 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
 
     for a, z in zip(cuts[:-1], cuts[1:]):
         attempt(a, z)
+    if prune_turn_rad is not None:
+        out = prune_kinks(out, prune_turn_rad, clearance, floor if check else -math.inf)
     return FitResult(out, counts[0], counts[1], floor)
+
+
+def prune_kinks(points, min_turn_rad: float, clearance=None, floor: float = -math.inf
+                ) -> np.ndarray:
+    """Drop interior points where the heading turns by more than `min_turn_rad`, when the
+    chord between their neighbours keeps `clearance(chord) >= floor` (a zigzag left by a
+    segment that could not be fitted). Repeats until nothing changes; ends are kept."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    keep = list(range(len(p)))
+    changed = True
+    while changed and len(keep) > 2:
+        changed = False
+        k = 1
+        while k < len(keep) - 1:
+            a, b, c = p[keep[k - 1]], p[keep[k]], p[keep[k + 1]]
+            u, v = b - a, c - b
+            nu, nv = math.hypot(*u), math.hypot(*v)
+            turn = 0.0 if nu < 1e-12 or nv < 1e-12 else math.acos(
+                max(-1.0, min(1.0, float(u @ v) / (nu * nv))))
+            if (nu < 1e-12 or nv < 1e-12 or turn > min_turn_rad) and (
+                    clearance is None or clearance(np.vstack([a, c])) >= floor - 1e-9):
+                del keep[k]
+                changed = True
+            else:
+                k += 1
+    return p[keep]
