@@ -24,12 +24,20 @@ from pathlib import Path
 import numpy as np
 
 from planner import GridMap, plan
+from planner.astar import AStarParams
 from planner.astar_reference import reference_astar
 
 _LOG = logging.getLogger(__name__)
 
 DEFAULT_QUERIES = 10
-OURS = ("astar", "jps", "bidirectional-astar")
+#: our searches: row label -> (algorithm, params); astar with the paper's Euclidean heuristic,
+#: astar-octile the same search with the tighter octile heuristic
+OURS = {
+    "astar": ("astar", None),
+    "astar-octile": ("astar", AStarParams(heuristic="octile")),
+    "jps": ("jps", None),
+    "bidirectional-astar": ("bidirectional-astar", None),
+}
 
 
 def find_maps_dir(explicit: str | None) -> Path:
@@ -73,10 +81,10 @@ def first_call_latency_s() -> dict[str, float]:
     """Seconds of the first call of each of our searches in this process (cache load/compile)."""
     grid = GridMap(np.zeros((8, 8), dtype=bool))
     out = {}
-    for alg in OURS:
+    for label, (alg, params) in OURS.items():
         t0 = time.perf_counter()
-        plan(grid, (0, 0), (7, 7), algorithm=alg)
-        out[alg] = time.perf_counter() - t0
+        plan(grid, (0, 0), (7, 7), algorithm=alg, params=params)
+        out[label] = time.perf_counter() - t0
     return out
 
 
@@ -99,11 +107,11 @@ def collect(maps_dir: Path, queries: int, progress=None) -> list[dict]:
         optimal = {k: 0 for k in (*OURS, "heapq-reference", "pyastar2d")}
         peer_excess = []
         for sx, sy, gx, gy, opt in scen:
-            for alg in OURS:
+            for label, (alg, params) in OURS.items():
                 t0 = time.perf_counter()
-                r = plan(grid, (sx, sy), (gx, gy), algorithm=alg)
-                times[alg].append(time.perf_counter() - t0)
-                optimal[alg] += bool(r.found and abs(r.length - opt) <= 1e-4)
+                r = plan(grid, (sx, sy), (gx, gy), algorithm=alg, params=params)
+                times[label].append(time.perf_counter() - t0)
+                optimal[label] += bool(r.found and abs(r.length - opt) <= 1e-4)
             t0 = time.perf_counter()
             _, ref_len = reference_astar(grid, (sx, sy), (gx, gy))
             times["heapq-reference"].append(time.perf_counter() - t0)
@@ -134,7 +142,7 @@ def render(rows: list[dict], console) -> None:
     from rover_planner.benchutil import fmt_s, print_table
 
     first = [r for r in rows if r["name"].startswith("first-call/")]
-    print_table("first call in a fresh process (numba cache load / compile)",
+    print_table("first call of each search in this process (numba cache load or compile)",
                 ["search", "first call"],
                 [(r["name"].split("/", 1)[1], fmt_s(r["first_call_s"])) for r in first], console)
     body = [r for r in rows if "median_s" in r]
@@ -170,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
         task = bar.add_task("movingai", total=n_maps * queries)
         rows = collect(maps_dir, queries, lambda: bar.advance(task))
     obj = bench_object(rows)
-    console = Console()
+    console = Console(width=max(Console().width, 120))
     console.print(f"machine: {obj['machine']}\ndate: {obj['date']}")
     render(rows, console)
     if getattr(args, "json", None):
