@@ -92,7 +92,6 @@ class Scene:
         if n == 0:
             return
         p, v, r = self.mover_pos, self.mover_vel, self.mover_r
-        rv = np.array(self.rover.velocity_mps)
         rp = np.array([self.rover.x_m, self.rover.y_m])
         cand = p + v * dt_s
         # static obstacles and border: reflect when the next position would touch
@@ -101,11 +100,12 @@ class Scene:
         hit = (sd < r) & (vn < 0)
         if hit.any():
             v[hit] -= 2 * vn[hit, None] * normal[hit]
-        # the rover: bounce like off a moving wall, keep the gap
+        # the rover: a mover heading at it bounces off (as off a wall), so a parked rover is never
+        # hit; a moving rover is not a bat, though: driving into a mover is a collision
         rel = cand - rp
         dist = np.hypot(rel[:, 0], rel[:, 1])
         nr = rel / np.maximum(dist, 1e-9)[:, None]
-        vrel = np.einsum("ij,ij->i", v - rv, nr)
+        vrel = np.einsum("ij,ij->i", v, nr)
         bump = (dist < r + self.rover_radius_m + 0.02) & (vrel < 0)
         if bump.any():
             v[bump] -= 2 * vrel[bump, None] * nr[bump]
