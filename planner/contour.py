@@ -33,11 +33,13 @@ BOUNDARY_HEIGHT = 10.0
 _SQRT2_PLUS = 2.0 ** 0.5 + 1e-9
 
 
-def contour_map(occupied, influence_radius: float = 3.0) -> np.ndarray:
+def contour_map(occupied, influence_radius: float = 3.0, interior: bool = True) -> np.ndarray:
     """Contour heights [row, col] (dimensionless, 10 on obstacle boundaries) of a bool grid.
 
     `occupied` is a 2-D bool array (True = obstacle); `influence_radius` (cells, > 0) is the
     distance from an obstacle cell's centre at which the outside field reaches 0.
+    `interior=False` skips the rising heights inside obstacles (every obstacle cell is then 10),
+    saving one distance transform for a search that never enters an obstacle.
     Returns a float64 array of the grid's shape; all zeros when there is no obstacle.
     """
     occ = np.asarray(occupied, dtype=bool)
@@ -53,7 +55,9 @@ def contour_map(occupied, influence_radius: float = 3.0) -> np.ndarray:
     d_out = ndimage.distance_transform_edt(free)
     outside = BOUNDARY_HEIGHT * np.clip(1.0 - d_out / r, 0.0, None)
     height[free] = outside[free]
-    if free.any():
+    if not interior:
+        height[occ] = BOUNDARY_HEIGHT
+    elif free.any():
         d_in = ndimage.distance_transform_edt(occ)
         # d_in <= sqrt 2 exactly when a free cell is among the 8 neighbours: a boundary cell
         inside = np.where(d_in <= _SQRT2_PLUS, BOUNDARY_HEIGHT, BOUNDARY_HEIGHT + (d_in - 1.0))

@@ -181,7 +181,8 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     `solve_astar`; `info["heights"]` is not returned (compute `contour_map` for that).
     """
     params = _check(params, ImprovedAStarParams)
-    height = contour_map(grid.occupied, params.influence_radius)
+    # heights inside obstacles never matter here (obstacles are screened out): skip them
+    height = contour_map(grid.occupied, params.influence_radius, interior=False)
     free, wp = padded_free(grid.occupied)
     h_flat = padded_values(height)
     s = padded_index(start[0], start[1], wp)
@@ -231,7 +232,7 @@ def solve_weighted_contour_astar(grid: GridMap, start, goal, *, obstacles=(), se
     `result.length` is the geometric length in cells; `info["cost"]` the weighted cost.
     """
     params = _check(params, WeightedContourParams)
-    height = contour_map(grid.occupied, params.influence_radius)
+    height = contour_map(grid.occupied, params.influence_radius, interior=False)
     return run_astar(grid, start, goal, heuristic=params.heuristic, should_stop=should_stop,
                      max_expansions=max_expansions, algorithm="weighted-contour-astar",
                      height=height, weight=params.weight)

@@ -45,3 +45,12 @@ def test_empty_map_and_bad_radius():
         contour_map(np.zeros((3, 3), dtype=bool), influence_radius=0.0)
     with pytest.raises(ValueError):
         contour_map(np.zeros(3, dtype=bool))
+
+
+def test_outside_only_matches_full_map_on_free_cells():
+    rng = np.random.default_rng(5)
+    occ = rng.random((15, 12)) < 0.2
+    full = contour_map(occ, 2.5)
+    fast = contour_map(occ, 2.5, interior=False)
+    assert np.array_equal(full[~occ], fast[~occ])
+    assert np.all(fast[occ] == 10.0)
