@@ -169,31 +169,63 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     for a, z in zip(cuts[:-1], cuts[1:]):
         attempt(a, z)
     if prune_turn_rad is not None:
-        out = prune_kinks(out, prune_turn_rad, clearance, floor if check else -math.inf)
+        out = prune_kinks(out, prune_turn_rad, grid, obstacles,
+                          floor if check else -math.inf, spacing)
     return FitResult(out, counts[0], counts[1], floor)
 
 
-def prune_kinks(points, min_turn_rad: float, clearance=None, floor: float = -math.inf
-                ) -> np.ndarray:
-    """Drop interior points where the heading turns by more than `min_turn_rad`, when the
-    chord between their neighbours keeps `clearance(chord) >= floor` (a zigzag left by a
-    segment that could not be fitted). Repeats until nothing changes; ends are kept."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    keep = list(range(len(p)))
+@njit(cache=True)
+def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor):
+    n = p.shape[0]
+    keep = np.ones(n, dtype=np.bool_)
+    nxt = np.arange(1, n + 1)
+    prv = np.arange(-1, n - 1)
+    chord = np.empty((2, 2))
     changed = True
-    while changed and len(keep) > 2:
+    while changed:
         changed = False
-        k = 1
-        while k < len(keep) - 1:
-            a, b, c = p[keep[k - 1]], p[keep[k]], p[keep[k + 1]]
-            u, v = b - a, c - b
-            nu, nv = math.hypot(*u), math.hypot(*v)
-            turn = 0.0 if nu < 1e-12 or nv < 1e-12 else math.acos(
-                max(-1.0, min(1.0, float(u @ v) / (nu * nv))))
-            if (nu < 1e-12 or nv < 1e-12 or turn > min_turn_rad) and (
-                    clearance is None or clearance(np.vstack([a, c])) >= floor - 1e-9):
-                del keep[k]
+        k = nxt[0]
+        while k < n - 1:
+            a = prv[k]
+            c = nxt[k]
+            ux = p[k, 0] - p[a, 0]
+            uy = p[k, 1] - p[a, 1]
+            vx = p[c, 0] - p[k, 0]
+            vy = p[c, 1] - p[k, 1]
+            nu = math.sqrt(ux * ux + uy * uy)
+            nv = math.sqrt(vx * vx + vy * vy)
+            sharp = True
+            if nu > 1e-12 and nv > 1e-12:
+                cosang = (ux * vx + uy * vy) / (nu * nv)
+                sharp = math.acos(max(-1.0, min(1.0, cosang))) > min_turn
+            drop = False
+            if sharp:
+                chord[0, 0] = p[a, 0]
+                chord[0, 1] = p[a, 1]
+                chord[1, 0] = p[c, 0]
+                chord[1, 1] = p[c, 1]
+                drop = polyline_min_clearance(occ, use_grid, chord, obs, spacing,
+                                              rmax) >= floor - 1e-9
+            if drop:
+                keep[k] = False
+                nxt[a] = c
+                prv[c] = a
                 changed = True
-            else:
-                k += 1
+            k = c
+    return keep
+
+
+def prune_kinks(points, min_turn_rad: float, grid: GridMap | None = None, obstacles=None,
+                floor: float = -math.inf, spacing: float = 0.1) -> np.ndarray:
+    """Drop interior points where the heading turns by more than `min_turn_rad`, when the
+    chord between their neighbours keeps a clearance >= `floor` to `grid` and `obstacles`
+    (a zigzag left by a segment that could not be fitted). Repeats until nothing changes;
+    the ends are kept."""
+    p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    if len(p) < 3:
+        return p.copy()
+    occ = grid.occupied if grid is not None else np.zeros((1, 1), dtype=bool)
+    keep = _prune_kernel(p, float(min_turn_rad), occ, grid is not None,
+                         obstacle_array(obstacles), spacing, CLEARANCE_SEARCH_CELLS,
+                         float(floor))
     return p[keep]

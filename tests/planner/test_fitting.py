@@ -7,7 +7,7 @@ import pytest
 
 from planner import GridMap
 from planner.fitting import fit_path, fit_segment
-from planner.metrics import min_clearance, total_turning_angle
+from planner.metrics import max_turning_angle, min_clearance, total_turning_angle
 
 
 def test_a_straight_line_stays_straight():
@@ -74,3 +74,25 @@ def test_short_and_degenerate_inputs():
     assert fit_segment(same, 3).tolist() == same.tolist()
     with pytest.raises(ValueError):
         fit_segment(same, 0)
+
+
+def test_kinks_are_pruned_only_where_the_chord_keeps_clearance():
+    from planner.fitting import prune_kinks
+
+    zig = np.array([(0, 0), (1, 0.3), (2, -0.3), (3, 0.3), (4, 0)], dtype=float)
+    out = prune_kinks(zig, math.radians(30))
+    # (1, 0.3) and (2, -0.3) go; (3, 0.3) then turns only 22 degrees and stays
+    assert out.tolist() == [[0, 0], [3, 0.3], [4, 0]]
+    assert max_turning_angle(out) <= math.radians(30)
+    # a blocked cell under the chord: the zigzag round it stays
+    occ = np.zeros((5, 7), dtype=bool)
+    occ[2, 3] = True                                  # cell (3, 2)
+    g = GridMap(occ)
+    around = np.array([(1, 2), (2, 3.2), (3, 3.6), (4, 3.2), (5, 2)], dtype=float)
+    floor = min_clearance(around, g)
+    kept = prune_kinks(around, math.radians(10), g, None, floor)
+    assert min_clearance(kept, g) >= floor - 1e-9
+    assert len(kept) >= 3
+    # a path with no sharp turn is left alone
+    arc = np.c_[np.linspace(0, 3, 10), np.linspace(0, 1, 10) ** 2]
+    assert prune_kinks(arc, math.radians(30)).tolist() == arc.tolist()
