@@ -241,3 +241,16 @@ def test_weighted_contour_with_zero_weight_is_astar():
     w2 = plan(sc.grid, sc.start, sc.goal, algorithm="weighted-contour-astar",
               params=WeightedContourParams(weight=3.0))
     assert w2.length >= a.length - 1e-9
+
+
+def test_every_paper_scenario_is_solvable_by_every_grid_search():
+    for name, sc in SCENARIOS.items():
+        assert sc.grid.is_free(*sc.start) and sc.grid.is_free(*sc.goal), name
+        lengths = {}
+        for alg in ALL_GRID:
+            r = plan(sc.grid, sc.start, sc.goal, algorithm=alg)
+            assert r.found and grid_path_valid(sc.grid, r.path), (name, alg)
+            lengths[alg] = r.length
+        assert lengths["astar"] == pytest.approx(lengths["jps"])
+        assert lengths["astar"] == pytest.approx(lengths["bidirectional-astar"])
+        assert lengths["improved-astar"] >= lengths["astar"] - 1e-9
