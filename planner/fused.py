@@ -222,6 +222,7 @@ class FusedPlanner:
         self._turn = np.zeros(0, dtype=bool)
         self._prog = 0
         self._pending = "initial"
+        self._grid_checked = False     # has the rest of the path been checked on this grid?
 
     # --- inputs -------------------------------------------------------------------------
     @property
@@ -253,6 +254,7 @@ class FusedPlanner:
             return
         self._grid = grid
         self._inflated = None
+        self._grid_checked = False
 
     # --- the cycle ----------------------------------------------------------------------
     def _inflated_grid(self) -> np.ndarray:
@@ -339,7 +341,7 @@ class FusedPlanner:
         reason = "reused"
         if self._global is None:
             reason = self._pending
-        elif self._blocked():
+        elif not self._grid_checked and self._blocked():
             reason = "blocked"
         elif self._progress(pos) > p.off_path_cells:
             reason = "off-path"
@@ -358,6 +360,7 @@ class FusedPlanner:
             self._prog = 0
             self._pending = "reused"
             self._progress(pos)
+        self._grid_checked = True
         glob_pts = self._global
 
         # the window: the pose, then the interval points after the one last passed

@@ -22,7 +22,12 @@ The improved APF follows a global path instead of heading straight for the goal:
 Where the paper is silent we chose: the robot never moves into contact (a step whose end or
 midpoint would come within `safety_margin_cells` of an obstacle edge, measured from the robot's
 edge, is turned by multiples of `escape_step_deg` towards the force until it is free; no free
-direction ends the run as "boxed-in"); the grid's blocked cells repel only within
+direction ends the run as "boxed-in"; a robot that starts in contact may take any step that
+gains clearance); each repulsion has a tangential share `swirl` on the side of the attraction,
+so the robot slides round an obstacle on its way instead of stalling in the local minimum in
+front of it (with `swirl=0`, the paper's radial eq. 6, 30-90 % of runs among 20 random
+obstacles stall; with 1, about 10 %); interval points inside a dynamic obstacle's reach are
+skipped (they cannot be reached, only passed); the grid's blocked cells repel only within
 `static_influence_cells` (the global path already keeps away from them, so the local planner
 reacts mostly to the dynamic obstacles, which repel within `influence_cells`); the map border
 does not repel but is never crossed. A run that exhausts its budget L is `found=False`.
@@ -358,6 +363,8 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
                 f = max(math.hypot(fx, fy), 1e-12)
         base = math.atan2(fy, fx)
         stepped = False
+        # already in contact (a mover came too close): any step that gains clearance will do
+        need = min(margin, _contact(occ, obs, px, py, robot_r) + 1e-6)
         k = 0
         while k * escape_rad <= math.pi + 1e-9:
             for sign in (1.0, -1.0):
@@ -368,8 +375,8 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
                 ny = py + step * math.sin(ang)
                 mx = 0.5 * (px + nx)
                 my = 0.5 * (py + ny)
-                if _contact(occ, obs, nx, ny, robot_r) >= margin and \
-                        _contact(occ, obs, mx, my, robot_r) >= margin:
+                if _contact(occ, obs, nx, ny, robot_r) >= need and \
+                        _contact(occ, obs, mx, my, robot_r) >= need:
                     px = nx
                     py = ny
                     stepped = True

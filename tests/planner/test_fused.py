@@ -247,3 +247,14 @@ def test_cli_local_planners(capsys, fig14_map, tmp_path):
     bad.write_text("[[1, 2]]")
     code, _, err = _main(capsys, base + ["--algorithm", "fused", "--obstacles", str(bad)])
     assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_a_mover_touching_the_robot_does_not_freeze_it():
+    g = GridMap(np.zeros((15, 15), dtype=bool))
+    planner = FusedPlanner(g, (13, 7))
+    mover = (2.4, 7.0, 0.4)                 # 0.4 from the robot's centre: overlapping
+    route = planner.update((2.0, 7.0, 0.0), [mover], 0.0)
+    assert route.found and route.points[-1].tolist() == [13.0, 7.0]
+    clear = [min_clearance(route.points[k:k + 1], None, [mover]) for k in range(len(route.points))]
+    assert clear[0] < ROBOT_R                 # it starts in contact
+    assert min(clear[10:]) >= ROBOT_R - 1e-9  # and is out of it within 10 points (2 cells)
