@@ -173,8 +173,8 @@ def _yaml_float(data: dict, key: str, path: Path, default=None) -> float:
     return value
 
 
-def read_pgm(path: Path) -> np.ndarray:
-    """Read a binary (P5) or ASCII (P2) PGM into a float array of values in [0, 1], image rows."""
+def read_pgm(path: Path) -> tuple[np.ndarray, int]:
+    """Read a binary (P5) or ASCII (P2) PGM: (pixel values as floats, image rows; maxval)."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -223,15 +223,17 @@ def read_pgm(path: Path) -> np.ndarray:
             raise MapFormatError(f"{path}: pixel data: non-integer pixel value") from None
     if pixels.max(initial=0) > maxval:
         raise MapFormatError(f"{path}: pixel data: value above maxval {maxval}")
-    return pixels.reshape(height, width) / maxval
+    return pixels.reshape(height, width), maxval
 
 
 def load_ros(path: Path, unknown: str = "blocked") -> GridMap:
     """ROS map_server `.yaml` with its `.pgm` image (P5 or P2).
 
-    Occupancy p = (255 - value) / 255 (or value / 255 with `negate: 1`); p > occupied_thresh is
-    occupied, p < free_thresh is free, anything between is unknown (`mode: trinary`, the
-    default; `mode: scale` and `raw` are read the same way for the binary grid). The image's
+    Occupancy p = (maxval - value) / maxval (or value / maxval with `negate: 1`);
+    p > occupied_thresh is occupied, p < free_thresh is free, anything between is unknown
+    (`mode: trinary`, the default, and `mode: scale`, which only differs in the costs it would
+    give the in-between cells). `mode: raw` reads the pixel as an occupancy percentage
+    (0..100, negate ignored, as map_server does; above 100 is unknown). The image's
     row 0 is north, so rows are flipped to make row 0 the southern edge. `origin` [x, y, yaw]
     places the lower-left corner (yaw must be 0).
     """
@@ -267,12 +269,16 @@ def load_ros(path: Path, unknown: str = "blocked") -> GridMap:
     if not image.is_file():
         raise MapFormatError(f"{path}: line {data['__line_image']}: field 'image': file "
                              f"{image} not found")
-    value = read_pgm(image)
-    p = value if negate else 1.0 - value
-    if mode == "raw":  # raw: values are occupancy percentages 0..100 in the image
-        p = value * (255.0 / 100.0) if not negate else value
-    occupied = p > occ_t
-    unknown_mask = ~occupied & ~(p < free_t)
+    pixels, maxval = read_pgm(image)
+    if mode == "raw":
+        p = pixels / 100.0
+        occupied = (p > occ_t) & (p <= 1.0)
+        unknown_mask = ~occupied & ~(p < free_t)
+    else:
+        value = pixels / maxval
+        p = value if negate else 1.0 - value
+        occupied = p > occ_t
+        unknown_mask = ~occupied & ~(p < free_t)
     occupied = occupied | unknown_mask if unknown == "blocked" else occupied
     return GridMap(occupied[::-1], resolution=resolution,
                    origin=(float(origin[0]), float(origin[1])),

@@ -183,3 +183,10 @@ def test_missing_and_unsupported_files(tmp_path):
         GridMap.load(_write(tmp_path / "x.png", "x"))
     with pytest.raises(ValueError):
         GridMap.load(_write(tmp_path / "ok.txt", "."), unknown="maybe")
+
+
+def test_ros_raw_mode_reads_percentages(tmp_path):
+    _pgm(tmp_path / "r.pgm", np.array([[0, 100, 50, 255]]))
+    g = GridMap.load(_write(tmp_path / "r.yaml", "image: r.pgm\nresolution: 1\nmode: raw\n"))
+    assert np.array_equal(g.occupied, [[False, True, True, True]])  # 50 % and >100 unknown
+    assert np.array_equal(g.unknown, [[False, False, True, True]])
