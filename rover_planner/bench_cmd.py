@@ -44,6 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenarios per map (movingai; longest first)")
     parser.add_argument("--minutes", type=_positive_float, default=None,
                         help="duration of the soak suite in minutes")
+    parser.add_argument("--speedup", type=_positive_float, default=None,
+                        help="sim speed-up of the closed-loop suites (scenarios, soak)")
 
 
 def run(args: argparse.Namespace) -> int:
