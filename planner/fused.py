@@ -15,10 +15,11 @@ Where the paper is silent we chose:
 
 * the global path comes from A* on the contour-weighted cost (see `FusedParams`), the
   principled form of the paper's improved A* (which `global_algorithm="improved-astar"`
-  selects); it runs on the grid inflated by `inflation_cells` (cells whose centre lies
-  within that distance of a blocked cell's centre), with the cells around the start and the
-  goal left open so a robot that starts near a wall can leave it; when that finds nothing,
-  on the plain grid;
+  selects); it runs on the grid inflated so that its cell centres keep
+  max(`inflation_cells`, `robot_radius_cells`) + the APF's safety margin from every blocked
+  cell's edge (the APF could not follow it otherwise), with the cells around the start and
+  the goal left open so a robot that starts near a wall can leave it; when that finds
+  nothing, on the plain grid;
 * when the APF cannot get through (boxed in, or out of its eq. 11 budget: a dynamic obstacle
   sitting in a passage), the obstacles are rasterised (cells whose centre is within
   radius + robot radius + `raster_margin_cells` of a circle's centre), A* finds a way round in
@@ -51,8 +52,9 @@ class FusedParams:
     """Parameters of the fused planner (cell units).
 
     `robot_radius_cells`: the robot's radius; every route keeps at least this from the edge of
-    every obstacle it was given (and from the map border). `inflation_cells`: extra
-    inflation of blocked cells for the global search (0 = none). `contour_influence_cells`:
+    every obstacle it was given (and from the map border). `inflation_cells`: the global path
+    keeps max(this, `robot_radius_cells`) + the APF's safety margin from the edges of blocked
+    cells where the map allows. `contour_influence_cells`:
     influence radius of the contour map of the improved A*. `interval_cells`: R (eq. 8), also
     the radius of the range judgment. `iteration_k`: K of eq. 11. `local_window_points`:
     interval points ahead that `FusedPlanner.update` runs the APF over (None = the whole
@@ -136,12 +138,17 @@ class Route:
 
 # --- helpers ----------------------------------------------------------------------------
 def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
-    """Blocked cells grown by `radius_cells`: a cell is blocked when its centre lies within
-    that distance of a blocked cell's centre (Euclidean distance transform)."""
+    """Blocked cells grown by `radius_cells`: a free cell becomes blocked when its centre lies
+    closer than that to the edge of the nearest blocked cell (its square; nearest by centre,
+    from a Euclidean feature transform)."""
     occ = np.asarray(occupied, dtype=bool)
     if radius_cells <= 0 or not occ.any():
         return occ.copy()
-    return ndimage.distance_transform_edt(~occ) <= radius_cells
+    _, (jj, ii) = ndimage.distance_transform_edt(~occ, return_indices=True)
+    rows, cols = np.indices(occ.shape)
+    dx = np.maximum(np.abs(cols - ii) - 0.5, 0.0)
+    dy = np.maximum(np.abs(rows - jj) - 0.5, 0.0)
+    return occ | (np.hypot(dx, dy) < radius_cells)
 
 
 def rasterise(shape, obs: np.ndarray, extra_cells: float, offset=(0, 0)) -> np.ndarray:
@@ -257,21 +264,22 @@ class FusedPlanner:
         self._grid_checked = False
 
     # --- the cycle ----------------------------------------------------------------------
+    def _clearance_cells(self) -> float:
+        p = self.params
+        return max(p.inflation_cells, p.robot_radius_cells) + p.apf.safety_margin_cells
+
     def _inflated_grid(self) -> np.ndarray:
         if self._inflated is None:
-            self._inflated = inflate(self._grid.occupied, self.params.inflation_cells)
+            self._inflated = inflate(self._grid.occupied, self._clearance_cells())
         return self._inflated
 
     def _plan_global(self, start_cell, goal_cell):
         p = self.params
         raw = self._grid.occupied
-        tries = []
-        if p.inflation_cells > 0:
-            occ = self._inflated_grid().copy()
-            _open_around(occ, raw, start_cell, p.inflation_cells)
-            _open_around(occ, raw, goal_cell, p.inflation_cells)
-            tries.append(occ)
-        tries.append(raw)
+        occ = self._inflated_grid().copy()
+        _open_around(occ, raw, start_cell, self._clearance_cells())
+        _open_around(occ, raw, goal_cell, self._clearance_cells())
+        tries = [occ, raw]
         for occ in tries:
             res = _search(occ, start_cell, goal_cell, p.global_algorithm,
                           p.contour_influence_cells)
@@ -428,7 +436,7 @@ class FusedPlanner:
         """A* round the rasterised obstacles inside the window's box (+ margin)."""
         p = self.params
         grid = self._grid
-        base = self._inflated_grid() if p.inflation_cells > 0 else grid.occupied
+        base = self._inflated_grid()
         margin = int(math.ceil(2 * p.interval_cells)) + 2
         lo = np.floor(win.min(axis=0)).astype(int) - margin
         hi = np.ceil(win.max(axis=0)).astype(int) + margin
