@@ -1,12 +1,16 @@
 """Bidirectional A* (one of the paper's baselines, sec. 5.1), exact.
 
 Two A* searches on the same 8-connected grid (costs 1 and sqrt 2, no corner cutting, so the
-graph is undirected): forward from the start with the Euclidean distance to the goal as
-heuristic, backward from the goal with the distance to the start. Each step expands the side
-with the smaller open list. Whenever a relaxation reaches a cell the other side has reached,
-mu = min(mu, g_f + g_b) records the best path found. Stopping rule: mu <= max(min f_forward,
-min f_backward); either side's min f is a lower bound on every path not yet found (its heuristic
-is consistent), so mu is then optimal.
+graph is undirected), forward from the start and backward from the goal, with the balanced
+("average") potentials of Ikeda et al. (1994), as in Goldberg & Harrelson (2005):
+
+    p(v) = (h(v, goal) - h(start, v)) / 2,  forward key g_f(v) + p(v),  backward key g_b(v) - p(v)
+
+with h the Euclidean distance. Both potentials are consistent and give every edge the same
+reduced cost in either direction, so the pair is a bidirectional Dijkstra on non-negative
+reduced costs, and its stopping rule applies: stop when min key_f + min key_b >= mu, where
+mu = min(g_f + g_b) over cells both sides have reached is the best path found so far; mu is
+then optimal. Each step expands the side with the smaller open list.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ import numpy as np
 from numba import njit
 
 from planner.astar import (HEURISTICS, STOP_POLL_EXPANSIONS, _heuristic, heap_pop, heap_push,
-                           neighbour_tables, padded_free, padded_index, trace_path)
+                           heuristic_xy, move_deltas, neighbour_tables, padded_free,
+                           padded_index, trace_path)
 from planner.grid import GridMap
 from planner.result import PlanResult
 
@@ -55,10 +60,12 @@ def bidir_kernel(free, wp, start, goal, octile,
     Returns 0 (budget used), 1 (done: mu optimal, or inf when no path), 3 (heap full).
     """
     off, ca, cb, cost = neighbour_tables(wp)
+    mdx, mdy = move_deltas()
     sx = start % wp
     sy = start // wp
     tx = goal % wp
     ty = goal // wp
+
     nf = state[0]
     nb = state[1]
     expanded = state[2]
@@ -73,8 +80,7 @@ def bidir_kernel(free, wp, start, goal, octile,
         if nf == 0 or nb == 0:
             status = 1
             break
-        top = hff[0] if hff[0] > hfb[0] else hfb[0]
-        if mu <= top:
+        if hff[0] + hfb[0] >= mu:
             status = 1
             break
         if done >= budget:
@@ -96,6 +102,8 @@ def bidir_kernel(free, wp, start, goal, octile,
             gu = gb[u]
         expanded += 1
         done += 1
+        ux = u % wp
+        uy = u // wp
         for k in range(8):
             v = u + off[k]
             if free[v] == 0:
@@ -110,7 +118,11 @@ def bidir_kernel(free, wp, start, goal, octile,
                     computed += 1
                 gf[v] = ng
                 pf[v] = u
-                heap_push(hff, hgf, hvf, nf, ng + _heuristic(v, wp, tx, ty, octile), ng, v)
+                vx = ux + mdx[k]
+                vy = uy + mdy[k]
+                pv = 0.5 * (heuristic_xy(vx - tx, vy - ty, octile)
+                            - heuristic_xy(vx - sx, vy - sy, octile))
+                heap_push(hff, hgf, hvf, nf, ng + pv, ng, v)
                 nf += 1
                 if ng + gb[v] < mu:
                     mu = ng + gb[v]
@@ -122,7 +134,11 @@ def bidir_kernel(free, wp, start, goal, octile,
                     computed += 1
                 gb[v] = ng
                 pb[v] = u
-                heap_push(hfb, hgb, hvb, nb, ng + _heuristic(v, wp, sx, sy, octile), ng, v)
+                vx = ux + mdx[k]
+                vy = uy + mdy[k]
+                pv = 0.5 * (heuristic_xy(vx - tx, vy - ty, octile)
+                            - heuristic_xy(vx - sx, vy - sy, octile))
+                heap_push(hfb, hgb, hvb, nb, ng - pv, ng, v)
                 nb += 1
                 if ng + gf[v] < mu:
                     mu = ng + gf[v]
@@ -174,8 +190,8 @@ def solve_bidirectional_astar(grid: GridMap, start, goal, *, obstacles=(), seed=
     if s == t:
         return PlanResult(True, np.array([start], dtype=float), 0.0, 1, 1, 0.0, name)
     octile = params.heuristic == "octile"
-    h0 = _heuristic(s, wp, t % wp, t // wp, octile)
-    fw, bw = _Side(free.size, s, h0), _Side(free.size, t, h0)
+    half = 0.5 * _heuristic(s, wp, t % wp, t // wp, octile)
+    fw, bw = _Side(free.size, s, half), _Side(free.size, t, half)  # p(start) = d/2, -p(goal) = d/2
     state = np.array([1, 1, 0, 2, -1], dtype=np.int64)
     mu = np.array([np.inf])
     remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
