@@ -50,13 +50,14 @@ def _connected(name: str, margin_m: float) -> bool:
     return a != 0 and a == b
 
 
-@pytest.mark.parametrize("name", [n for n in list_worlds() if n != "unreachable"])
+@pytest.mark.parametrize("name", [n for n in list_worlds() if not n.startswith("unreachable")])
 def test_goal_reachable_with_the_clearance_budget(name):
     assert _connected(name, margin_m=0.2), f"{name}: goal not reachable by an inflated rover"
 
 
-def test_unreachable_world_has_no_route():
-    assert not _connected("unreachable", margin_m=0.0)
+@pytest.mark.parametrize("name", [n for n in list_worlds() if n.startswith("unreachable")])
+def test_unreachable_worlds_have_no_route(name):
+    assert not _connected(name, margin_m=0.0)
 
 
 def test_paper_fig14_gaps_pass_the_clearance_budget():
