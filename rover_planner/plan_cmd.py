@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -97,6 +98,22 @@ def draw_png(grid: GridMap, result, start, goal, path_png: Path, obstacles=()) -
     plt.close(fig)
 
 
+def _report(result, as_json: bool) -> None:
+    """Write the result to stdout: one JSON object, or a summary line and the path."""
+    if as_json:
+        sys.stdout.write(json.dumps(result.to_dict()) + "\n")
+    else:
+        if result.found:
+            sys.stdout.write(f"{result.algorithm}: path found, length {result.length:.4f} cells, "
+                             f"{len(result.path)} points, {result.expanded} expanded, "
+                             f"{result.computed} computed, {result.elapsed_s * 1e3:.2f} ms\n")
+            sys.stdout.write(" ".join(f"({x:g},{y:g})" for x, y in result.path) + "\n")
+        else:
+            reason = result.info.get("reason", "no path")
+            sys.stdout.write(f"{result.algorithm}: no path ({reason}), {result.expanded} "
+                             f"expanded, {result.elapsed_s * 1e3:.2f} ms\n")
+
+
 def run(args: argparse.Namespace) -> int:
     """Load the map, plan, report; returns 0 (found), 1 (no path); bad input raises CliError."""
     from rover_planner.cli import CliError
@@ -118,16 +135,10 @@ def run(args: argparse.Namespace) -> int:
             draw_png(grid, result, args.start, args.goal, Path(args.png), obstacles)
         except OSError as exc:
             raise CliError(f"cannot write {args.png}: {exc.strerror or exc}") from None
-    if args.json:
-        sys.stdout.write(json.dumps(result.to_dict()) + "\n")
-    else:
-        if result.found:
-            sys.stdout.write(f"{result.algorithm}: path found, length {result.length:.4f} cells, "
-                             f"{len(result.path)} points, {result.expanded} expanded, "
-                             f"{result.computed} computed, {result.elapsed_s * 1e3:.2f} ms\n")
-            sys.stdout.write(" ".join(f"({x:g},{y:g})" for x, y in result.path) + "\n")
-        else:
-            reason = result.info.get("reason", "no path")
-            sys.stdout.write(f"{result.algorithm}: no path ({reason}), {result.expanded} "
-                             f"expanded, {result.elapsed_s * 1e3:.2f} ms\n")
+    try:
+        _report(result, args.json)
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. `| head -1`: the reader left; not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
     return 0 if result.found else 1
