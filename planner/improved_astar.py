@@ -175,10 +175,10 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
                          should_stop: Callable[[], bool] | None = None,
                          max_expansions: int | None = None,
                          params: ImprovedAStarParams | None = None) -> PlanResult:
-    """The paper's improved A* on the contour map of `grid` (cells); complete, never optimal-claimed.
+    """The paper's improved A* on the contour map of `grid`; complete, not length-optimal.
 
-    `obstacles` and `seed` are ignored (a global search on the static grid). Budgets as in
-    `solve_astar`; `info["heights"]` is not returned (compute `contour_map` for that).
+    Returns a valid 8-connected path (cells) whenever one exists. `obstacles` and `seed` are
+    ignored (a global search on the static grid). Budgets as in `solve_astar`.
     """
     params = _check(params, ImprovedAStarParams)
     # heights inside obstacles never matter here (obstacles are screened out): skip them
