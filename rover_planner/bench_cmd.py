@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-SUITES = ("movingai", "paper", "companion", "scenarios", "zenoh", "soak")
+SUITES = ("movingai", "paper", "fused", "companion", "scenarios", "zenoh", "soak")
 
 
 def _positive_int(text: str) -> int:
