@@ -11,6 +11,11 @@ path, which on open maps walks straight to the goal instead of widening a platea
 The grid is padded with a blocked border so the inner loop has no bounds checks. The search
 kernel is resumable: it runs a bounded number of expansions and returns, so `should_stop`
 is polled between chunks without calling Python from compiled code.
+
+The heap, tables and heuristics here are shared by the kernels of `bidirectional`, `jps` and
+`improved_astar`. numba's on-disk cache (`cache=True`) keys each kernel on its own module's
+source only, so after editing this file delete those modules' `__pycache__/*.nbi/*.nbc`
+(an installed release is safe: every file is new there).
 """
 
 from __future__ import annotations
