@@ -232,6 +232,11 @@ class Observer:
             with self._lock:
                 self.events.append(e)
 
+    def send_goal(self, x_m: float, y_m: float) -> None:
+        """Put a goal (ENU m) on `rover/<sysid>/goal`, as any Zenoh client would."""
+        self._session.put(f"rover/{self.sysid}/goal",
+                          json.dumps({"schema": 1, "x_m": float(x_m), "y_m": float(y_m)}))
+
     def counters(self) -> dict:
         """The companion's latest counters (from `planner/state`), {} before the first state."""
         with self._lock:
