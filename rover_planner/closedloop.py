@@ -148,6 +148,9 @@ class Child:
             self._signal_group(signal.SIGKILL)  # anything the child left behind in its group
         for t in self._threads:
             t.join(2.0)
+        for pipe in (self.p.stdout, self.p.stderr):
+            if pipe is not None and not pipe.closed:
+                pipe.close()
         if self._stderr_file is not None and not self._stderr_file.closed:
             self._stderr_file.close()
         return self.p.returncode
