@@ -321,7 +321,9 @@ def load_world(path: Path, unknown: str = "blocked") -> GridMap:
 
     Static obstacles (circles, axis-aligned boxes) block every cell whose centre lies inside
     them; an optional `map` grid file (relative to the TOML's folder) is laid at the origin,
-    its cells resampled by nearest neighbour onto the world raster. Movers are ignored.
+    its cells resampled by nearest neighbour onto the world raster (its own `origin`, e.g. a
+    ROS map's, is honoured: the map's frame is the world's; MovingAI and ASCII grids have
+    origin (0, 0) and 1 m cells, their line 0 at y = 0). Movers are ignored.
     The map edge is the border (no extra fence cells). Unknown keys are an error.
     """
     try:
