@@ -11,6 +11,9 @@ send time; the ZenohBus figure includes its JSON encoding and the subscriber's d
 Steps are paced at 200 Hz (not the companion's 10 Hz, so the run stays short; both are
 express publishers, so nothing is batched either way). `--runs` = samples per series
 (default 1000).
+
+Two more rows show why the map, path and events use blocking congestion control: a burst of
+150 kB puts to a slow subscriber loses samples with zenoh's default (DROP), none with BLOCK.
 """
 
 from __future__ import annotations
@@ -124,6 +127,60 @@ def _row(name: str, label: str, sink: _Sink, n: int, size: int,
     return row
 
 
+def _burst_rows(count: int, size_bytes: int = 150_000) -> list[dict]:
+    """Why map and events use BLOCK: a burst of `count` map-sized puts to a subscriber that
+    takes 1 ms per sample, with zenoh's default congestion control (DROP) and with BLOCK."""
+    import zenoh
+
+    from companion.zenoh_config import open_session
+
+    rows = []
+    ep = _free_endpoint()
+    pub_s = open_session("peer", (), [ep], timeout_s=10.0)
+    sub_s = open_session("peer", [ep], (), timeout_s=10.0)
+    try:
+        for label, cc in (("DROP (zenoh default)", zenoh.CongestionControl.DROP),
+                          ("BLOCK (ZenohBus map, path, events)", zenoh.CongestionControl.BLOCK)):
+            lock, got = threading.Lock(), [0]
+
+            def slow(_sample):
+                time.sleep(0.001)
+                with lock:
+                    got[0] += 1
+            sub = sub_s.declare_subscriber("bench/burst", slow)
+            pub = pub_s.declare_publisher("bench/burst", congestion_control=cc)
+            deadline = time.monotonic() + 10.0
+            while got[0] == 0 and time.monotonic() < deadline:   # subscription in place
+                pub.put(b"warm-up")
+                time.sleep(0.05)
+            with lock:
+                got[0] = 0
+            data = b"\0" * size_bytes
+            t0 = time.perf_counter()
+            for _ in range(count):
+                pub.put(data)
+            send_s = time.perf_counter() - t0
+            deadline = time.monotonic() + 5.0 + count * 0.002
+            last, still = -1, 0
+            while time.monotonic() < deadline and still < 20:   # until 1 s with no arrival
+                with lock:
+                    now = got[0]
+                still = still + 1 if now == last else 0
+                last = now
+                time.sleep(0.05)
+            sub.undeclare()
+            pub.undeclare()
+            rows.append({"name": f"zenoh burst of {count} x {size_bytes // 1000} kB puts to a "
+                                 f"1 ms/sample subscriber, {label}",
+                         "label": f"burst, {label.split()[0]}", "samples": int(last),
+                         "lost": int(count - last), "payload_bytes": size_bytes,
+                         "send_s": send_s})
+    finally:
+        sub_s.close()
+        pub_s.close()
+    return rows
+
+
 def run(args) -> int:
     """Run the suite; prints a table, writes `--json FILE` if asked. Returns 0."""
     from companion.bus import ZenohBus
@@ -160,11 +217,15 @@ def run(args) -> int:
     rows += [_row("zenoh state publish->subscriber via ZenohBus, clients of one router (loopback)",
                   "ZenohBus state, via router", bus_sink, n, size, raw_row["median_s"]), raw_row]
 
+    rows += _burst_rows(max(50, n // 4))
+
     benchutil.print_table(
         f"bench zenoh: state latency over loopback, {n} samples per row at 200 Hz",
         ["series", "median", "p95", "p99", "max", "lost", "ratio to raw"],
-        [[r["label"], benchutil.fmt_s(r["median_s"]), benchutil.fmt_s(r["p95_s"]),
-          benchutil.fmt_s(r["p99_s"]), benchutil.fmt_s(r["max_s"]), r["lost"],
+        [[r["label"], benchutil.fmt_s(r.get("median_s", float("nan"))),
+          benchutil.fmt_s(r.get("p95_s", float("nan"))),
+          benchutil.fmt_s(r.get("p99_s", float("nan"))),
+          benchutil.fmt_s(r.get("max_s", float("nan"))), r["lost"],
           f"{r['ratio_to_peer']:.2f}" if r.get("ratio_to_peer") else "-"] for r in rows])
     for r in rows:
         del r["label"]

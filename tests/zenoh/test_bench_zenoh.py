@@ -16,9 +16,11 @@ def test_bench_zenoh_rows(tmp_path):
     obj = json.loads(out.read_text())
     assert obj["schema"] == 1 and obj["machine"] and obj["date"]
     rows = obj["rows"]
-    assert len(rows) == 4
-    for row in rows:
+    assert len(rows) == 6
+    block = [r for r in rows[4:] if "BLOCK" in r["name"]]
+    assert len(block) == 1 and block[0]["lost"] == 0 and block[0]["samples"] == 50
+    for row in rows[:4]:
         assert row["samples"] + row["lost"] == 40 and row["samples"] > 0
         assert 0 < row["median_s"] <= row["p95_s"] <= row["p99_s"] <= row["max_s"]
-    bus_rows = [r for r in rows if "ZenohBus" in r["name"]]
+    bus_rows = [r for r in rows[:4] if "ZenohBus" in r["name"]]
     assert len(bus_rows) == 2 and all(r["ratio_to_peer"] > 0 for r in bus_rows)
