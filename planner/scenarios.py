@@ -38,11 +38,13 @@ def grid_from_art(art: str) -> GridMap:
     return GridMap(occ[::-1])
 
 
-# Fig. 9: a 20x20 map with scattered obstacle blocks ("red X marks"). Built so that the
-# figures' stories hold: 2x2 to 3x3 blocks spread over the map with gaps of 2-4 cells, so A*
-# hugs blocks while the contour field lets improved A* keep to the middle of the gaps; the
-# pair of blocks at x = 9..10 and x = 14..15 (rows y = 4..6) leaves the corridor x in (10, 14)
-# that the paper's Fig. 10/11 paths pass through.
+# Fig. 9: a 20x20 map with scattered obstacle blocks ("red X marks"). The paper shows the map
+# only as a picture; this one keeps what its text says matters: ten 2x2 to 3x3 blocks spread
+# over the whole map with gaps of 2-4 cells, so that traditional A* runs along block edges
+# while improved A* keeps off them. Blocks (x range, y range): (3-5, 1-2), (14-15, 3-5),
+# (9-10, 4-6), (5-6, 6-7), (15-16, 7-9), (8-10, 9-10), (2-3, 10-12), (10-11, 12-14),
+# (14-15, 14-16), (4-6, 16-17). Measured on Fig. 11's query: A* computes 200 nodes, improved A*
+# 133 (the paper: 106 and 83), and 12 of A*'s path cells touch a block against 1 of improved A*'s.
 FIG9_ART = """
 ....................
 ....................
