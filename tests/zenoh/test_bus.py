@@ -183,3 +183,24 @@ def test_bus_from_args(endpoint):
     args = p.parse_args(["--zenoh-listen", endpoint])
     with bus_from_args(args, 8, home_latlon=HOME) as bus:
         assert bus.sysid == 8 and bus.home_latlon == HOME
+
+
+def test_map_burst_to_a_slow_subscriber_loses_nothing(bus_and_peer):
+    """Blocking congestion control: zenoh's default would drop some of these (bench zenoh)."""
+    import threading
+    import time
+
+    bus, peer = bus_and_peer
+    lock, seen = threading.Lock(), []
+
+    def slow(sample):
+        time.sleep(0.01)
+        with lock:
+            seen.append(json.loads(sample.payload.to_bytes())["stamp_s"])
+    peer.declare_subscriber("rover/7/planner/map", slow)
+    grid = np.random.default_rng(0).random((1000, 1000)) < 0.5    # ~167 kB of base64
+    wait_until(lambda: bus.publish_map(grid, -1.0) and seen, what="first map")
+    for i in range(120):
+        bus.publish_map(grid, float(i))
+    wait_until(lambda: 119.0 in seen, timeout_s=30.0, what="the last of 120 maps")
+    assert [s for s in seen if s >= 0.0] == [float(i) for i in range(120)]
