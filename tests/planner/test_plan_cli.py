@@ -120,3 +120,24 @@ def test_bench_movingai_writes_the_json_object(capsys, tmp_path):
         assert rows[f"arena/{alg}"]["optimal_length_count"] == 3
     assert rows["arena/pyastar2d"]["ratio_to_peer"] == 1.0
     assert rows["first-call/astar"]["first_call_s"] > 0
+
+
+def test_bench_dispatcher_names_a_missing_suite():
+    import argparse
+
+    from rover_planner import bench_cmd
+    from rover_planner.cli import CliError
+
+    with pytest.raises(CliError, match="suite nosuch is not built yet"):
+        bench_cmd.run(argparse.Namespace(suite="nosuch"))
+
+
+def test_benchutil_statistics_and_object():
+    from rover_planner import benchutil
+
+    values = [0.004, 0.001, 0.003, 0.002, 0.010]
+    assert benchutil.median(values) == pytest.approx(0.003)
+    assert benchutil.p95(values) == pytest.approx(0.0086)  # linear between 0.004 and 0.010
+    obj = benchutil.bench_object([{"name": "x", "median_s": 1.0}])
+    assert obj["schema"] == 1 and "cores" in obj["machine"] and obj["date"].endswith("+00:00")
+    assert obj["rows"] == [{"name": "x", "median_s": 1.0}]
