@@ -137,7 +137,7 @@ def test_benchutil_statistics_and_object():
 
     values = [0.004, 0.001, 0.003, 0.002, 0.010]
     assert benchutil.median(values) == pytest.approx(0.003)
-    assert benchutil.p95(values) == pytest.approx(0.0086)  # linear between 0.004 and 0.010
+    assert benchutil.p95(values) == pytest.approx(0.0088)  # rank 3.8: 0.004 + 0.8 * 0.006
     obj = benchutil.bench_object([{"name": "x", "median_s": 1.0}])
     assert obj["schema"] == 1 and "cores" in obj["machine"] and obj["date"].endswith("+00:00")
     assert obj["rows"] == [{"name": "x", "median_s": 1.0}]
