@@ -120,7 +120,10 @@ class FusedParams:
 class Route:
     """One cycle's answer of `FusedPlanner.update`.
 
-    `points` (N, 2) cell coordinates, current pose first, goal last (empty when not found);
+    `points` (N, 2) cell coordinates, current pose first, goal last (empty when not found):
+    the first `info["local_points"]` come from the local planner and keep the robot radius from
+    the obstacles passed to `update`; the rest are the global path's interval points beyond
+    the window, checked against the grid only (the obstacles will have moved by then);
     `global_points` (M, 2) the global path it was built on; `stamp_s` the `now_s` passed to
     `update`; `replanned_global` whether the global path was recomputed this cycle; `reason`:
     "initial", "goal-changed", "map-changed", "blocked", "off-path", "reused", "at-goal"
@@ -140,15 +143,16 @@ class Route:
 def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
     """Blocked cells grown by `radius_cells`: a free cell becomes blocked when its centre lies
     closer than that to the edge of the nearest blocked cell (its square; nearest by centre,
-    from a Euclidean feature transform)."""
+    from a Euclidean feature transform) or to the map's border."""
     occ = np.asarray(occupied, dtype=bool)
-    if radius_cells <= 0 or not occ.any():
+    if radius_cells <= 0:
         return occ.copy()
-    _, (jj, ii) = ndimage.distance_transform_edt(~occ, return_indices=True)
-    rows, cols = np.indices(occ.shape)
+    fenced = np.pad(occ, 1, constant_values=True)
+    _, (jj, ii) = ndimage.distance_transform_edt(~fenced, return_indices=True)
+    rows, cols = np.indices(fenced.shape)
     dx = np.maximum(np.abs(cols - ii) - 0.5, 0.0)
     dy = np.maximum(np.abs(rows - jj) - 0.5, 0.0)
-    return occ | (np.hypot(dx, dy) < radius_cells)
+    return (fenced | (np.hypot(dx, dy) < radius_cells))[1:-1, 1:-1]
 
 
 def rasterise(shape, obs: np.ndarray, extra_cells: float, offset=(0, 0)) -> np.ndarray:
@@ -204,8 +208,12 @@ def _breaks(labels: np.ndarray, turning: np.ndarray) -> list[int]:
 
 
 def _clear_enough(points, grid: GridMap, obs, robot_r: float) -> bool:
-    return bool(len(points)) and float(
-        clearance_profile(points, grid, obs).min()) >= robot_r - 1e-9
+    """Every point keeps the robot radius, or at least the clearance of the first or the last
+    point (a route that starts in contact, or ends on a goal beside a wall)."""
+    if not len(points):
+        return False
+    prof = clearance_profile(points, grid, obs)
+    return bool((prof >= min(robot_r, float(prof[0]), float(prof[-1])) - 1e-9).all())
 
 
 class FusedPlanner:
@@ -364,6 +372,9 @@ class FusedPlanner:
                 self._pending = "initial"
                 return fail("unreachable", replanned=True)
             self._global = np.asarray(res.path, dtype=float)
+            if float(np.hypot(*(self._global[-1] - goal))) > 1e-9:
+                # the search ends on the goal's cell centre; the route ends on the goal itself
+                self._global = np.vstack([self._global, goal])
             self._wp, self._turn = interval_points(self._global, p.interval_cells)
             self._prog = 0
             self._pending = "reused"
@@ -375,6 +386,17 @@ class FusedPlanner:
         w = p.local_window_points
         nxt = self._prog + 1
         end = len(self._wp) if w is None else min(nxt + w, len(self._wp))
+        if len(obs):
+            # a window may not end where an obstacle sits: stretch it to the next free point
+            reach = obs[:, 2] + p.robot_radius_cells + p.apf.safety_margin_cells + p.apf.step_cells
+            while end < len(self._wp) and (np.hypot(self._wp[end - 1, 0] - obs[:, 0],
+                                                    self._wp[end - 1, 1] - obs[:, 1])
+                                           < reach).any():
+                end += 1
+            if (np.hypot(goal[0] - obs[:, 0], goal[1] - obs[:, 1]) < reach).any() \
+                    and end == len(self._wp):
+                return Route(False, empty, glob_pts, float(now_s), replanned, "goal-blocked",
+                             {"why": "an obstacle sits on the goal"})
         win = np.vstack([pos, self._wp[nxt:end]])
         turn = np.concatenate([[True], self._turn[nxt:end]])
         end_is_goal = end == len(self._wp)
@@ -385,9 +407,11 @@ class FusedPlanner:
             fr = fit_path(local, _breaks(labels, lturn), degree=p.fit_degree, grid=grid,
                           obstacles=obs, merge_cells=p.fit_merge_cells,
                           max_deviation_cells=p.fit_max_deviation_cells,
-                          prune_turn_rad=math.radians(p.prune_turn_deg))
+                          prune_turn_rad=math.radians(p.prune_turn_deg),
+                          required_clearance=p.robot_radius_cells)
             local = fr.points
             info.update(fitted_segments=fr.fitted, kept_segments=fr.kept)
+        info["local_points"] = len(local)
         pts = np.vstack([local, self._wp[end:]]) if not end_is_goal else local
         return Route(True, pts, glob_pts, float(now_s), replanned, reason, info)
 

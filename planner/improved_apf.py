@@ -11,7 +11,8 @@ The improved APF follows a global path instead of heading straight for the goal:
   point; start and goal are the first and the last.
 * **Temporary start S and end S+2** (Fig. 7): the robot is attracted to interval point S+2;
   when it reaches (within `reach_tolerance_cells`) or passes S+1 (passing = being beyond S+1
-  along the direction S -> S+1, within R of it), S advances. Near the end, the end is the goal.
+  along the direction S -> S+1, or ahead of it along S+1 -> S+2, within 2R of it), S
+  advances. Near the end, the end is the goal.
 * **Range judgment** (eq. 9-10): within R of the goal, when the repulsion outweighs the
   attraction, both are inverted: attraction (1/2 K_att d^2)^-1 towards the goal, and each
   obstacle's repulsion (K_rep (1/d - 1/P0)/d^2)^-1. Eq. 10 diverges at the edge of the
@@ -23,7 +24,8 @@ Where the paper is silent we chose: the robot never moves into contact (a step w
 midpoint would come within `safety_margin_cells` of an obstacle edge, measured from the robot's
 edge, is turned by multiples of `escape_step_deg` towards the force until it is free; no free
 direction ends the run as "boxed-in"; a robot that starts in contact may take any step that
-gains clearance); each repulsion has a tangential share `swirl` on the side of the attraction,
+gains clearance, and within R of a last point that is itself closer than the margin, the
+robot may come as close as that point is); each repulsion has a tangential share `swirl` on the side of the attraction,
 so the robot slides round an obstacle on its way instead of stalling in the local minimum in
 front of it (with `swirl=0`, the paper's radial eq. 6, 30-90 % of runs among 20 random
 obstacles stall; with 1, about 10 %); interval points inside a dynamic obstacle's reach are
@@ -309,6 +311,7 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
     total = 0
     inverted_steps = 0
     t = min(s + 2, m - 1)
+    goal_contact = _contact(occ, obs, gx, gy, robot_r)
     budget = k_iter * int(math.ceil(math.hypot(wp[t, 0] - px, wp[t, 1] - py) - 1e-9))
     used = 0
     while True:
@@ -321,7 +324,10 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
             dist = math.hypot(dx, dy)
             ux = ax - wp[s, 0]
             uy = ay - wp[s, 1]
-            passed = dist <= big_r and dx * ux + dy * uy >= 0.0
+            vx = wp[s + 2, 0] - ax
+            vy = wp[s + 2, 1] - ay
+            # passed: beyond S+1 along S -> S+1, or already on the way from S+1 to S+2
+            passed = dist <= 2.0 * big_r and (dx * ux + dy * uy >= 0.0 or dx * vx + dy * vy > 0.0)
             if dist <= reach_tol or passed:
                 s += 1
                 t = min(s + 2, m - 1)
@@ -335,7 +341,7 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
         if dg <= tol:
             if n >= max_points:
                 return out, lab, n, ITERATIONS, total, inverted_steps
-            if _contact(occ, obs, gx, gy, robot_r) < margin:
+            if _contact(occ, obs, gx, gy, robot_r) < min(margin, goal_contact):
                 return out, lab, n, BOXED_IN, total, inverted_steps
             out[n, 0] = gx
             out[n, 1] = gy
@@ -349,7 +355,7 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
                                              robot_r, swirl)
         fx = fax + frx
         fy = fay + fry
-        if end_is_goal and dg <= big_r and math.hypot(frx, fry) > math.hypot(fax, fay):
+        if dg <= big_r and math.hypot(frx, fry) > math.hypot(fax, fay):
             fx, fy = _inverted(occ, obs, px, py, gx, gy, k_att, k_rep, p0, p0s, robot_r, cap)
             inverted_steps += 1
         f = math.hypot(fx, fy)
@@ -365,6 +371,9 @@ def improved_kernel(occ, obs, wp, sx, sy, end_is_goal, k_att, k_rep, p0, p0s, ro
         stepped = False
         # already in contact (a mover came too close): any step that gains clearance will do
         need = min(margin, _contact(occ, obs, px, py, robot_r) + 1e-6)
+        if dg <= big_r:
+            # a goal closer to an obstacle than the margin may still be approached
+            need = min(need, goal_contact - 1e-6)
         k = 0
         while k * escape_rad <= math.pi + 1e-9:
             for sign in (1.0, -1.0):
@@ -418,8 +427,10 @@ def improved_apf_follow(grid: GridMap, global_path, obstacles=(),
     """Run the improved APF along any polyline `global_path` (cell coordinates) against the
     grid's blocked cells and the dynamic `obstacles` (circles in cells).
 
-    `start` (default: the path's first point) is where the robot is; `end_is_goal` enables the
-    range judgment at the last point (False for a window that ends mid-route). `waypoints` and
+    `start` (default: the path's first point) is where the robot is; `end_is_goal` says the
+    last point is the goal, reached within `goal_tolerance_cells` (otherwise, a window that
+    ends mid-route, within `reach_tolerance_cells`). The range judgment applies at the last
+    point either way: a window's end beside a wall is as unreachable as a goal beside one. `waypoints` and
     `turning` may pass precomputed interval points (then `global_path` is ignored).
     """
     p = params or ImprovedAPFParams()

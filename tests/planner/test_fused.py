@@ -187,13 +187,16 @@ def test_driving_among_moving_obstacles_keeps_clear_and_arrives():
 
 
 def test_inflation_and_rasterising():
-    occ = np.zeros((7, 7), dtype=bool)
-    occ[3, 3] = True
+    occ = np.zeros((15, 15), dtype=bool)
+    occ[7, 7] = True
     # distances from cell centres to the blocked square's edge: 0.5 (4-neighbours),
     # 0.707 (diagonal), 1.5, 1.58 (knight moves), 2.12
     assert inflate(occ, 0).sum() == 1 and inflate(occ, 0.5).sum() == 1
     assert inflate(occ, 0.6).sum() == 5 and inflate(occ, 0.8).sum() == 9
     assert inflate(occ, 1.6).sum() == 21
+    # the map border counts as blocked: the outer ring of cells is 0.5 from it
+    ring = inflate(np.zeros((5, 5), dtype=bool), 0.6)
+    assert ring.sum() == 16 and not ring[1:4, 1:4].any()
     m = rasterise((7, 7), np.array([[3.0, 3.0, 0.5, 0, 0]]), 0.6)
     assert m.sum() == 5 and m[3, 3] and m[3, 4] and not m[4, 4]
 
