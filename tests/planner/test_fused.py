@@ -191,9 +191,11 @@ def test_inflation_and_rasterising():
     occ[7, 7] = True
     # distances from cell centres to the blocked square's edge: 0.5 (4-neighbours),
     # 0.707 (diagonal), 1.5, 1.58 (knight moves), 2.12
+    def around(r):     # away from the border's own inflation
+        return int(inflate(occ, r)[3:12, 3:12].sum())
+
     assert inflate(occ, 0).sum() == 1 and inflate(occ, 0.5).sum() == 1
-    assert inflate(occ, 0.6).sum() == 5 and inflate(occ, 0.8).sum() == 9
-    assert inflate(occ, 1.6).sum() == 21
+    assert around(0.6) == 5 and around(0.8) == 9 and around(1.6) == 21
     # the map border counts as blocked: the outer ring of cells is 0.5 from it
     ring = inflate(np.zeros((5, 5), dtype=bool), 0.6)
     assert ring.sum() == 16 and not ring[1:4, 1:4].any()
