@@ -68,6 +68,7 @@ class Autopilot:
         self.params["SYSID_THISMAV"] = float(sysid)
         self.params["FENCE_ENABLE"] = 1.0 if fence_enabled else 0.0
         self.events: list[Event] = []
+        self._enu_cache: dict[tuple[int, int], tuple[float, float]] = {}
         self.reboot()
 
     # --- state --------------------------------------------------------------------------
@@ -166,7 +167,13 @@ class Autopilot:
             return 0.0, 0.0
         if not is_global(it.frame) or (it.x == 0 and it.y == 0):
             return rover.x_m, rover.y_m
-        return int_to_enu(it.x, it.y, self.home)
+        key = (it.x, it.y)
+        xy = self._enu_cache.get(key)
+        if xy is None:
+            if len(self._enu_cache) > 4096:
+                self._enu_cache.clear()
+            xy = self._enu_cache[key] = int_to_enu(it.x, it.y, self.home)
+        return xy
 
     def set_current(self, seq: int, rover: RoverState) -> bool:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: go on from item `seq`."""

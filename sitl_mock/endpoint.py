@@ -203,8 +203,7 @@ class TcpServerLink(Link):
             return
         if len(self.pending) > MAX_PENDING_BYTES:
             return   # the client is not reading; drop rather than grow without bound
-        self.pending += data
-        self.flush()
+        self.pending += data     # flushed once per loop (Wire.poll): one syscall, not one a frame
 
     def flush(self) -> None:
         if self.client is None or not self.pending:
@@ -352,6 +351,8 @@ class Wire:
         readers: dict[socket.socket, Link] = {}
         writers: list[socket.socket] = []
         for link in self.links:
+            link.flush()
+        for link in self.links:
             for s in link.sockets():
                 readers[s] = link
             writers += link.wants_write()
@@ -359,10 +360,9 @@ class Wire:
             r, w, _x = select.select(list(readers), writers, [], max(timeout_s, 0.0))
         except (OSError, ValueError):
             r, w = [], []
-        for s in w:
+        if w:
             for link in self.links:
-                if s in link.wants_write():
-                    link.flush()
+                link.flush()
         for s in r:
             link = readers[s]
             data = link.on_readable(s)

@@ -21,6 +21,8 @@ MAX_CM = 1200
 NOTHING_CM = MAX_CM + 1
 NO_DATA = 65535
 _RAYS_PER_DEG = 1
+_DIRECTIONS = 3600          # the march's direction table: 0.1 degree apart
+_FIX = 256                  # fixed-point sub-cell units of the march
 _RAY_BODY_DEG = -SECTOR_DEG / 2 + np.arange(int(360 * _RAYS_PER_DEG)) / _RAYS_PER_DEG
 # sector i takes rays i*5 .. i*5+5 (both wedge edges), wrapping at 360
 _SECTOR_RAYS = (np.arange(SECTORS)[:, None] * 5 * _RAYS_PER_DEG
@@ -38,6 +40,14 @@ class Lidar:
         self.max_range_m = float(max_range_m)
         step = max(self.resolution_m / 2.0, 0.1)   # the hit cell's entry is exact anyway
         self._t = np.arange(step / 2, self.max_range_m + step, step)  # sample distances
+        # sample offsets along 3600 world directions (0.1 deg apart) in 1/256 cells, integers:
+        # a scan picks the rows of its 360 rays and adds the rover's cell position (fixed point)
+        ang = np.arange(_DIRECTIONS) * (2 * np.pi / _DIRECTIONS)
+        t_cells = self._t / self.resolution_m
+        self._tab_x = np.rint(np.cos(ang)[:, None] * t_cells[None, :] * _FIX).astype(np.int32)
+        self._tab_y = np.rint(np.sin(ang)[:, None] * t_cells[None, :] * _FIX).astype(np.int32)
+        self._padded = np.pad(self.raster, 1, constant_values=True)
+        self._flat = self._padded.ravel()
         self._body = np.radians(_RAY_BODY_DEG)
 
     def ranges_m(self, x_m: float, y_m: float, yaw_rad: float,
@@ -45,27 +55,38 @@ class Lidar:
         """Range (m) along each 1-degree ray (body angle clockwise from the nose), inf if none."""
         ang = yaw_rad - self._body                      # ENU ray directions
         dx, dy = np.cos(ang), np.sin(ang)
-        res = self.resolution_m
         sx, sy = self.size_m
         # border: exact exit distance of the rectangle [0, sx] x [0, sy]
         with np.errstate(divide="ignore", invalid="ignore"):
             tx = np.where(dx > 0, (sx - x_m) / dx, np.where(dx < 0, -x_m / dx, np.inf))
             ty = np.where(dy > 0, (sy - y_m) / dy, np.where(dy < 0, -y_m / dy, np.inf))
         best = np.maximum(np.minimum(tx, ty), 0.0)
-        # static raster: march, first blocked sample, exact entry into that cell
-        px = x_m + dx[:, None] * self._t[None, :]
-        py = y_m + dy[:, None] * self._t[None, :]
-        ci = np.floor(px / res).astype(np.intp)
-        cj = np.floor(py / res).astype(np.intp)
-        rows, cols = self.raster.shape
-        inside = (ci >= 0) & (ci < cols) & (cj >= 0) & (cj < rows)
-        hit = np.zeros_like(inside)
-        hit[inside] = self.raster[cj[inside], ci[inside]]
+        rows = np.rint(ang * (_DIRECTIONS / (2 * np.pi))).astype(np.intp) % _DIRECTIONS
+        self._march(x_m, y_m, dx, dy, rows, best)
+        return self._movers(x_m, y_m, dx, dy, movers, best)
+
+    def _march(self, x_m, y_m, dx, dy, rows, best) -> None:
+        """Exact static ranges by marching the raster along each ray; lowers `best` in place.
+
+        `rows` picks each ray's direction in the fixed-point sample table. The raster is padded
+        with a ring of blocked cells, so samples beyond the border need no bounds mask (they hit
+        the ring, whose entry is the border itself).
+        """
+        res = self.resolution_m
+        sub = best
+        prow, pcol = self._padded.shape
+        fx = int(math.floor(x_m / res * _FIX))
+        fy = int(math.floor(y_m / res * _FIX))
+        ci = (self._tab_x[rows] + fx) >> 8
+        cj = (self._tab_y[rows] + fy) >> 8
+        np.clip(ci, -1, pcol - 2, out=ci)
+        np.clip(cj, -1, prow - 2, out=cj)
+        hit = np.take(self._flat, (cj + 1) * pcol + (ci + 1))
         any_hit = hit.any(axis=1)
         if any_hit.any():
             k = np.argmax(hit, axis=1)
             r = np.nonzero(any_hit)[0]
-            hi_, hj = ci[r, k[r]], cj[r, k[r]]
+            hi_, hj = ci[r, k[r]].astype(float), cj[r, k[r]].astype(float)
             rdx, rdy = dx[r], dy[r]
             with np.errstate(divide="ignore", invalid="ignore"):
                 t1x = (hi_ * res - x_m) / rdx
@@ -75,8 +96,10 @@ class Lidar:
             entry_x = np.where(rdx == 0, -np.inf, np.minimum(t1x, t2x))
             entry_y = np.where(rdy == 0, -np.inf, np.minimum(t1y, t2y))
             entry = np.clip(np.maximum(entry_x, entry_y), 0.0, None)
-            best[r] = np.minimum(best[r], entry)
-        # movers: ray / disc intersection
+            sub[r] = np.minimum(sub[r], entry)
+
+    def _movers(self, x_m, y_m, dx, dy, movers, best) -> np.ndarray:
+        """Lower `best` by the exact ray / disc hits on the movers; cut at the range limit."""
         if movers is not None and len(movers):
             m = np.asarray(movers, float)
             relx = m[:, 0] - x_m

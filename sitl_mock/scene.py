@@ -18,6 +18,7 @@ from sitl_mock.world import MoverSpec, StaticWorld
 
 MOVING_MPS = 0.05
 MAX_PENETRATION_M = 0.1   # a rover driving into a wall stops this deep in it
+NEAR_M = 0.5              # below this clearance the exact distance replaces the sampled field
 
 
 class Scene:
@@ -61,7 +62,10 @@ class Scene:
     def _static_clearance(self, x_m: float | None = None, y_m: float | None = None) -> float:
         x = self.rover.x_m if x_m is None else x_m
         y = self.rover.y_m if y_m is None else y_m
-        d, _ = self.static.signed_distance(np.array([[x, y]]))
+        p = np.array([[x, y]])
+        d, _ = self.static.field_distance(p)
+        if d[0] - self.rover_radius_m < NEAR_M:       # close: the exact geometry decides
+            d, _ = self.static.signed_distance(p)
         return float(d[0]) - self.rover_radius_m
 
     def _mover_clearances(self) -> np.ndarray:
