@@ -107,7 +107,8 @@ def _fit_pinned(p, degree):
 def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = None,
              obstacles=None, spacing: float = 0.1, merge_cells: float = 0.0,
              max_deviation_cells: float = math.inf, min_points: int = 4,
-             prune_turn_rad: float | None = None) -> FitResult:
+             prune_turn_rad: float | None = None,
+             required_clearance: float | None = None) -> FitResult:
     """Fit each segment of `points` between consecutive `breaks` (sorted point indices; the
     first and last point are always breaks; default: none in between).
 
@@ -119,6 +120,10 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     `min_points` points, below which a segment is kept as it was. With `prune_turn_rad`, kinks
     sharper than that are then removed where the chord keeps the clearance (`prune_kinks`), so
     the result may have fewer points than the input.
+
+    With `required_clearance` (e.g. the robot radius), a segment may also not come closer than
+    the smaller of that and its own unfitted clearance: where the unfitted path starts in
+    contact (a mover touching the robot), the rest of it still keeps the required clearance.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     n = len(p)
@@ -136,11 +141,21 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     check = grid is not None or len(obstacles) > 0
     occ = grid.occupied if grid is not None else np.zeros((1, 1), dtype=bool)
 
-    def clearance(q) -> float:
-        return float(polyline_min_clearance(occ, grid is not None, q, obstacles, spacing,
-                                            CLEARANCE_SEARCH_CELLS))
+    none = np.zeros((0, 5))
 
-    floor = clearance(p) if check else math.inf
+    def clearance(q) -> np.ndarray:
+        # to the grid and to the circles apart: a path near a wall may not trade the wall's
+        # slack for a mover's
+        st = (polyline_min_clearance(occ, True, q, none, spacing, CLEARANCE_SEARCH_CELLS)
+              if grid is not None else math.inf)
+        dy = (polyline_min_clearance(occ, False, q, obstacles, spacing, CLEARANCE_SEARCH_CELLS)
+              if len(obstacles) else math.inf)
+        return np.array([st, dy])
+
+    # the unfitted path's clearance (one number); each component of a fitted segment keeps it,
+    # and, with `required_clearance`, min(required, the segment's own unfitted component)
+    floor = float(clearance(p).min()) if check else math.inf
+    need = -math.inf if required_clearance is None else float(required_clearance)
     out = p.copy()
     counts = [0, 0]
 
@@ -154,7 +169,9 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
                else fit_segment(piece, degree))
         ok = float(np.hypot(*(seg - piece).T).max()) <= max_deviation_cells
         if ok and check:
-            ok = clearance(seg) >= floor - 1e-9
+            own = floor if need == -math.inf else np.maximum(
+                floor, np.minimum(need, clearance(piece)))
+            ok = bool((clearance(seg) >= own - 1e-9).all())
         if ok:
             out[a:z + 1] = seg
             counts[0] += 1
@@ -170,17 +187,20 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
         attempt(a, z)
     if prune_turn_rad is not None:
         out = prune_kinks(out, prune_turn_rad, grid, obstacles,
-                          floor if check else -math.inf, spacing)
+                          floor if check else -math.inf, spacing,
+                          need if check else -math.inf)
     return FitResult(out, counts[0], counts[1], floor)
 
 
 @njit(cache=True)
-def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor):
+def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor_s, floor_d, need):
     n = p.shape[0]
     keep = np.ones(n, dtype=np.bool_)
     nxt = np.arange(1, n + 1)
     prv = np.arange(-1, n - 1)
     chord = np.empty((2, 2))
+    bend = np.empty((3, 2))
+    none = np.zeros((0, 5))
     changed = True
     while changed:
         changed = False
@@ -204,8 +224,24 @@ def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor):
                 chord[0, 1] = p[a, 1]
                 chord[1, 0] = p[c, 0]
                 chord[1, 1] = p[c, 1]
-                drop = polyline_min_clearance(occ, use_grid, chord, obs, spacing,
-                                              rmax) >= floor - 1e-9
+                own_s = floor_s
+                own_d = floor_d
+                if need > -np.inf:
+                    bend[0] = p[a]
+                    bend[1] = p[k]
+                    bend[2] = p[c]
+                    if use_grid:
+                        own_s = max(floor_s, min(need, polyline_min_clearance(
+                            occ, True, bend, none, spacing, rmax)))
+                    own_d = max(floor_d, min(need, polyline_min_clearance(
+                        occ, False, bend, obs, spacing, rmax)))
+                drop = True
+                if use_grid:
+                    drop = polyline_min_clearance(occ, True, chord, none, spacing,
+                                                  rmax) >= own_s - 1e-9
+                if drop and obs.shape[0] > 0:
+                    drop = polyline_min_clearance(occ, False, chord, obs, spacing,
+                                                  rmax) >= own_d - 1e-9
             if drop:
                 keep[k] = False
                 nxt[a] = c
@@ -216,16 +252,20 @@ def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor):
 
 
 def prune_kinks(points, min_turn_rad: float, grid: GridMap | None = None, obstacles=None,
-                floor: float = -math.inf, spacing: float = 0.1) -> np.ndarray:
+                floor=-math.inf, spacing: float = 0.1,
+                required_clearance: float = -math.inf) -> np.ndarray:
     """Drop interior points where the heading turns by more than `min_turn_rad`, when the
-    chord between their neighbours keeps a clearance >= `floor` to `grid` and `obstacles`
-    (a zigzag left by a segment that could not be fitted). Repeats until nothing changes;
-    the ends are kept."""
+    chord between their neighbours keeps a clearance >= `floor` (one number, or a pair: to the
+    grid, to the obstacles) to `grid` and to `obstacles`, each, and >= min(`required_clearance`,
+    the clearance of the two segments it replaces) (a zigzag
+    left by a segment that could not be fitted). Repeats until nothing changes; the ends are
+    kept."""
     p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
     if len(p) < 3:
         return p.copy()
     occ = grid.occupied if grid is not None else np.zeros((1, 1), dtype=bool)
+    fs, fd = (floor, floor) if np.isscalar(floor) else floor
     keep = _prune_kernel(p, float(min_turn_rad), occ, grid is not None,
                          obstacle_array(obstacles), spacing, CLEARANCE_SEARCH_CELLS,
-                         float(floor))
+                         float(fs), float(fd), float(required_clearance))
     return p[keep]
