@@ -140,8 +140,11 @@ def run(args) -> int:
     logs = Path(tempfile.mkdtemp(prefix="rover-planner-scenarios-"))
     rows: list[dict | None] = [None] * len(suite)
     lock = threading.Lock()
+    from rover_planner.closedloop import warm_up_planner
+
     console.print(f"bench scenarios: {len(suite)} scenarios at x{speedup:g}, "
-                  f"{MAX_PARALLEL} at a time", highlight=False)
+                  f"{MAX_PARALLEL} at a time; planner warmed up in {warm_up_planner():.1f} s",
+                  highlight=False)
 
     def one(i: int) -> None:
         sc = suite[i]

@@ -61,7 +61,7 @@ def run(args) -> int:
     """Run the soak; 0 when it passed (see the module docstring), 1 otherwise."""
     from rich.console import Console
 
-    from rover_planner.closedloop import ClosedLoop, LoopSpec, rss_bytes
+    from rover_planner.closedloop import ClosedLoop, LoopSpec, rss_bytes, warm_up_planner
     from sitl_mock.world import load_world
 
     minutes = args.minutes or DEFAULT_MINUTES
@@ -75,7 +75,7 @@ def run(args) -> int:
     rss: list[tuple[float, float]] = []
     first_leg_end_s = None
     console.print(f"bench soak: {WORLD} at x{speedup:g} for {minutes:g} min (logs in "
-                  f"{workdir})", highlight=False)
+                  f"{workdir}); planner warmed up in {warm_up_planner():.1f} s", highlight=False)
     with ClosedLoop(LoopSpec(world=WORLD, speedup=speedup, companion_goal=False),
                     workdir) as loop:
         obs = loop.observer

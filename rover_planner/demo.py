@@ -146,7 +146,7 @@ def run_demo(world_name: str, speedup: float, out_dir: Path, *, seed=None, live:
 
     `live`: a rich live view on `console`, else a plain progress line every 2 s.
     """
-    from rover_planner.closedloop import ClosedLoop, LoopSpec
+    from rover_planner.closedloop import ClosedLoop, LoopSpec, warm_up_planner
     from rover_planner.rundraw import draw_run
     from sitl_mock.world import StaticWorld, load_world
 
@@ -154,6 +154,9 @@ def run_demo(world_name: str, speedup: float, out_dir: Path, *, seed=None, live:
     goal_xy = (world.goal.x_m, world.goal.y_m)
     raster = StaticWorld(world).raster
     out_dir.mkdir(parents=True, exist_ok=True)
+    console.print("warming up the planner (numba compiles its kernels on the first run, "
+                  "about 20 s; later runs load them from its cache)", highlight=False)
+    console.print(f"planner ready in {warm_up_planner():.1f} s", highlight=False)
     timeout_s = timeout_s if timeout_s is not None else SIM_BUDGET_S / speedup + 60.0
     t0 = time.monotonic()
     with ClosedLoop(LoopSpec(world=str(world_name), speedup=speedup, seed=seed), out_dir) as loop:
