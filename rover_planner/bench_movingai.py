@@ -4,7 +4,9 @@ MovingAI maps, the same queries in one run.
 Fairness. pyastar2d 1.1.4 (`astar_path(weights, start, goal, allow_diagonal=True)`) solves an
 easier problem than ours: a diagonal step costs the weight of the cell entered (1 here, not
 sqrt 2), it cuts corners (no check of the orthogonal neighbours) and its heuristic is the
-Chebyshev distance, exact on an empty grid under those rules. We give it weights 1.0 (free)
+Chebyshev distance, exact on an empty grid under those rules. (Checked on 1.1.4 and pinned by
+a test: it steps diagonally between two blocked cells, and it prefers a two-diagonal zigzag of
+cost 2 to a straight pair of steps of cost 2.5.) We give it weights 1.0 (free)
 and inf (blocked, never entered), the same start and goal, and time its whole call (its wrapper
 flattens the weights each call; ours pads the grid each call: both pay their setup). We report
 its path's true length (diagonals sqrt 2) beside the scenario's optimum; it is usually longer,

@@ -141,3 +141,18 @@ def test_benchutil_statistics_and_object():
     obj = benchutil.bench_object([{"name": "x", "median_s": 1.0}])
     assert obj["schema"] == 1 and "cores" in obj["machine"] and obj["date"].endswith("+00:00")
     assert obj["rows"] == [{"name": "x", "median_s": 1.0}]
+
+
+def test_pyastar2d_rules_are_what_bench_movingai_says():
+    """The peer's move rules that make the comparison unequal (pyastar2d 1.1.4)."""
+    pyastar2d = pytest.importorskip("pyastar2d")
+    import numpy as np
+
+    w = np.ones((2, 2), dtype=np.float32)
+    w[0, 1] = w[1, 0] = np.inf
+    assert pyastar2d.astar_path(w, (0, 0), (1, 1), allow_diagonal=True).tolist() == [[0, 0],
+                                                                                     [1, 1]]
+    w = np.ones((3, 3), dtype=np.float32)
+    w[0, 1] = 1.5  # straight via (0, 1) costs 2.5; the zigzag costs 2 with unit diagonals
+    assert pyastar2d.astar_path(w, (0, 0), (0, 2), allow_diagonal=True).tolist() == [
+        [0, 0], [1, 1], [0, 2]]
