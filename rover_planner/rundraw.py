@@ -57,8 +57,9 @@ def draw_run(png_path, world, driven_m, paths_m=(), tracks=(), *, title: str = "
                 xs.append(x)
                 ys.append(y)
                 cs.append(k / max(n - 1, 1))
-        ax.scatter(xs, ys, c=cs, cmap="Oranges", vmin=-0.3, vmax=1.0, s=3, lw=0, zorder=3,
-                   label="moving obstacles as tracked\n(companion; light = early)")
+        ax.scatter(xs, ys, c=cs, cmap="Oranges", vmin=-0.3, vmax=1.0, s=3, lw=0, zorder=3)
+        ax.plot([], [], "o", ms=5, color="tab:orange",
+                label="moving obstacles as tracked\n(companion; light = early,\ndiscs = last seen)")
         for x, y, r in tracks[-1]:
             ax.add_patch(Circle((x, y), r, fc="tab:orange", ec="darkred", alpha=0.8, lw=0.8,
                                 zorder=4))
