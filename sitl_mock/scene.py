@@ -62,10 +62,9 @@ class Scene:
     def _static_clearance(self, x_m: float | None = None, y_m: float | None = None) -> float:
         x = self.rover.x_m if x_m is None else x_m
         y = self.rover.y_m if y_m is None else y_m
-        p = np.array([[x, y]])
-        d, _ = self.static.field_distance(p)
+        d, _ = self.static.field_distance(np.array([[x, y]]))
         if d[0] - self.rover_radius_m < NEAR_M:       # close: the exact geometry decides
-            d, _ = self.static.signed_distance(p)
+            return self.static.distance_at(x, y) - self.rover_radius_m
         return float(d[0]) - self.rover_radius_m
 
     def _mover_clearances(self) -> np.ndarray:

@@ -416,6 +416,8 @@ class StaticWorld:
             ok_j = mj < occ.shape[0]
             sub = occ[np.clip(mj, 0, occ.shape[0] - 1)][:, np.clip(mi, 0, occ.shape[1] - 1)]
             self.grid_cells = sub & ok_j[:, None] & ok_i[None, :]
+        self._circle_list = [tuple(map(float, c)) for c in self.circles]
+        self._box_list = [tuple(map(float, b)) for b in self.boxes]
         self.raster = self.grid_cells | self._rasterise_shapes(rows, cols)
         self.raster.setflags(write=False)
         # exact-box distance to grid-file cells: the blocked cells' lower-left corners
@@ -505,23 +507,55 @@ class StaticWorld:
         self._field_nx, self._field_ny = gx_ / norm, gy_ / norm
 
     def field_distance(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Like `signed_distance`, interpolated from the precomputed field (within a few mm)."""
+        """Like `signed_distance`, from the precomputed field's nearest sample (within 4 cm)."""
         if not hasattr(self, "_field"):
             self._build_field()
         p = np.asarray(points_m, float).reshape(-1, 2)
         f, step = self._field, self._field_step
-        fx = np.clip(p[:, 0] / step, 0, f.shape[1] - 1.000001)
-        fy = np.clip(p[:, 1] / step, 0, f.shape[0] - 1.000001)
-        i, j = fx.astype(np.intp), fy.astype(np.intp)
-        tx, ty = fx - i, fy - j
-        d = (f[j, i] * (1 - tx) * (1 - ty) + f[j, i + 1] * tx * (1 - ty)
-             + f[j + 1, i] * (1 - tx) * ty + f[j + 1, i + 1] * tx * ty)
-        ii, jj = np.rint(fx).astype(np.intp), np.rint(fy).astype(np.intp)
-        normal = np.column_stack([self._field_nx[jj, ii], self._field_ny[jj, ii]])
-        outside = (p[:, 0] < 0) | (p[:, 0] > self.size_m[0]) | (p[:, 1] < 0) | (p[:, 1] > self.size_m[1])
-        if outside.any():
-            d[outside], normal[outside] = self.signed_distance(p[outside])
+        i = np.rint(p[:, 0] / step).astype(np.intp)
+        j = np.rint(p[:, 1] / step).astype(np.intp)
+        ok = (i >= 0) & (i < f.shape[1]) & (j >= 0) & (j < f.shape[0])
+        if ok.all():
+            return f[j, i], np.column_stack([self._field_nx[j, i], self._field_ny[j, i]])
+        d, normal = self.signed_distance(p)
+        d[ok] = f[j[ok], i[ok]]
         return d, normal
+
+    def distance_at(self, x_m: float, y_m: float, window_m: float = 2.0) -> float:
+        """Exact signed distance from one point to the nearest static surface (metres).
+
+        Shapes are checked one by one (plain floats: cheaper than arrays for a single point);
+        grid-file cells only within `window_m` (farther ones count as `window_m` away).
+        """
+        sx, sy = self.size_m
+        best = min(x_m, sx - x_m, y_m, sy - y_m)
+        for cx, cy, r in self._circle_list:
+            d = math.hypot(x_m - cx, y_m - cy) - r
+            if d < best:
+                best = d
+        for lx, ly, hx, hy in self._box_list:
+            qx = max(lx - x_m, x_m - hx)
+            qy = max(ly - y_m, y_m - hy)
+            d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+            if d < best:
+                best = d
+        if self._cell_boxes is not None and best > -window_m:
+            res = self.resolution_m
+            w = int(math.ceil(window_m / res))
+            i0, j0 = int(x_m // res), int(y_m // res)
+            rows, cols = self.grid_cells.shape
+            ia, ib = max(i0 - w, 0), min(i0 + w + 1, cols)
+            ja, jb = max(j0 - w, 0), min(j0 + w + 1, rows)
+            if ia < ib and ja < jb:
+                jj, ii = np.nonzero(self.grid_cells[ja:jb, ia:ib])
+                if len(ii):
+                    lo_x, lo_y = (ii + ia) * res, (jj + ja) * res
+                    qx = np.maximum(lo_x - x_m, x_m - (lo_x + res))
+                    qy = np.maximum(lo_y - y_m, y_m - (lo_y + res))
+                    d = np.hypot(np.maximum(qx, 0), np.maximum(qy, 0)) + \
+                        np.minimum(np.maximum(qx, qy), 0)
+                    best = min(best, float(d.min()))
+        return best
 
     def is_free_disc(self, x_m: float, y_m: float, radius_m: float) -> bool:
         """True when a disc of radius_m at (x_m, y_m) touches no static obstacle nor the border."""
