@@ -18,8 +18,8 @@ Where the paper is silent we chose:
   selects); it runs on the grid inflated so that its cell centres keep
   max(`inflation_cells`, `robot_radius_cells`) + the APF's safety margin from every blocked
   cell's edge (the APF could not follow it otherwise), with the cells around the start and
-  the goal left open so a robot that starts near a wall can leave it; when that finds
-  nothing, on the plain grid;
+  the goal left open so a robot that starts near a wall can leave it; a gap narrower than
+  that is not a way (the goal is "unreachable" rather than a route the robot cannot drive);
 * when the APF cannot get through (boxed in, or out of its eq. 11 budget: a dynamic obstacle
   sitting in a passage), the obstacles are rasterised (cells whose centre is within
   radius + robot radius + `raster_margin_cells` of a circle's centre), A* finds a way round in
@@ -287,13 +287,8 @@ class FusedPlanner:
         occ = self._inflated_grid().copy()
         _open_around(occ, raw, start_cell, self._clearance_cells())
         _open_around(occ, raw, goal_cell, self._clearance_cells())
-        tries = [occ, raw]
-        for occ in tries:
-            res = _search(occ, start_cell, goal_cell, p.global_algorithm,
-                          p.contour_influence_cells)
-            if res.found:
-                return res
-        return None
+        res = _search(occ, start_cell, goal_cell, p.global_algorithm, p.contour_influence_cells)
+        return res if res.found else None
 
     def _blocked(self) -> bool:
         """True when the current grid blocks the rest of the global path."""

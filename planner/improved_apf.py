@@ -16,7 +16,9 @@ The improved APF follows a global path instead of heading straight for the goal:
 * **Range judgment** (eq. 9-10): within R of the goal, when the repulsion outweighs the
   attraction, both are inverted: attraction (1/2 K_att d^2)^-1 towards the goal, and each
   obstacle's repulsion (K_rep (1/d - 1/P0)/d^2)^-1. Eq. 10 diverges at the edge of the
-  influence zone (d -> P0); we bound each inverted repulsion by `inverted_repulsion_cap`.
+  influence zone (d -> P0); we bound each inverted repulsion, and their sum (a wall is many
+  cells), by `inverted_repulsion_cap`. The range judgment is also applied at the end of a
+  window that stops short of the goal.
 * **Adaptive iterations** (eq. 11): each time S advances the budget becomes
   L = K * ceil(distance from the robot to the temporary end), K = 10.
 
@@ -251,12 +253,14 @@ def _contact(occ, obs, px, py, robot_r):
 def _inverted(occ, obs, px, py, gx, gy, k_att, k_rep, p0, p0s, robot_r, cap):
     """Eq. 9-10: inverted attraction towards the goal and inverted, capped repulsions."""
     dg = math.hypot(gx - px, gy - py)
-    fx = 0.0
-    fy = 0.0
+    ax = 0.0
+    ay = 0.0
     if dg > 1e-12:
         mag = 1.0 / (0.5 * k_att * dg * dg)
-        fx = mag * (gx - px) / dg
-        fy = mag * (gy - py) / dg
+        ax = mag * (gx - px) / dg
+        ay = mag * (gy - py) / dg
+    fx = 0.0
+    fy = 0.0
     h, w = occ.shape
     reach = p0s + robot_r
     i0 = int(math.floor(px - reach + 0.5))
@@ -288,7 +292,13 @@ def _inverted(occ, obs, px, py, gx, gy, k_att, k_rep, p0, p0s, robot_r, cap):
             inv = cap if f < 1.0 / cap else 1.0 / f
             fx += inv * vx / dc
             fy += inv * vy / dc
-    return fx, fy
+    # a wall is many cells: bound the total as well, so the attraction, which grows without
+    # bound as the goal nears, always wins in the end
+    total = math.hypot(fx, fy)
+    if total > cap:
+        fx *= cap / total
+        fy *= cap / total
+    return ax + fx, ay + fy
 
 
 @njit(cache=True)
