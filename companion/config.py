@@ -16,10 +16,11 @@ Example (the defaults)::
     retries = 5
     verify = false                # download every upload again and compare
     simplify_tol_m = 0.05         # route -> waypoints: Douglas-Peucker tolerance
-    max_spacing_m = 1.5           # ... and no leg longer than this
+    max_spacing_m = 2.0           # ... and no leg longer than this
+    turn_spacing_m = 0.5          # ... nor than this next to a turn of more than 20 deg
     first_wp_min_m = 0.4          # the first waypoint is at least this far ahead of the rover
-    horizon_m = 15.0              # upload the route this far ahead of the rover
-    max_items = 40
+    horizon_m = 10.0              # upload the route this far ahead of the rover
+    max_items = 30
     [world]
     resolution_m = 0.1
     pad_m = 8.0                   # without a map or fence: grid reaches this far beyond rover and goal
@@ -60,10 +61,11 @@ class MissionConfig:
     retries: int = 5
     verify: bool = False
     simplify_tol_m: float = 0.05
-    max_spacing_m: float = 1.5
+    max_spacing_m: float = 2.0
+    turn_spacing_m: float = 0.5
     first_wp_min_m: float = 0.4
-    horizon_m: float = 15.0
-    max_items: int = 40
+    horizon_m: float = 10.0
+    max_items: int = 30
 
 
 @dataclass(frozen=True)
@@ -80,12 +82,15 @@ class WorldConfig:
     l_max: float = 2.0
     l_occupied: float = 0.5
     decay_s: float = 30.0
+    arc_max_m: float = 6.0
     cluster_gap_m: float = 0.5
     cluster_max_span_m: float = 1.5
     track_gate_m: float = 0.8
     track_timeout_s: float = 1.0
     mover_min_speed_mps: float = 0.15
     mover_min_hits: int = 3
+    mover_clear_m: float = 0.3
+    remove_movers: bool = False   # take confirmed movers out of the grid (planner sees them only as circles)
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,7 @@ class LoopConfig:
     min_upload_interval_s: float = 1.0
     end_margin_m: float = 3.0
     unreachable_after_s: float = 8.0
+    blocked_give_up_s: float = 120.0
     grid_update_period_s: float = 0.5
     auto_arm: bool = False
 
@@ -134,21 +140,23 @@ _RANGES = {
     "link.stream_rate_hz": (0.5, 100, True), "link.home_timeout_s": (0.1, 600, True),
     "mission.item_timeout_s": (0.05, 30, True), "mission.retries": (0, 50, True),
     "mission.simplify_tol_m": (0.0, 1.0, True), "mission.max_spacing_m": (0.1, 100, True),
-    "mission.first_wp_min_m": (0.0, 5.0, True), "mission.horizon_m": (1.0, 10000, True),
+    "mission.first_wp_min_m": (0.0, 5.0, True), "mission.turn_spacing_m": (0.05, 100, True), "mission.horizon_m": (1.0, 10000, True),
     "mission.max_items": (2, 10000, True),
     "world.resolution_m": (0.01, 2.0, True), "world.pad_m": (0.0, 1000, True),
     "world.rover_radius_m": (0.01, 10, True), "world.margin_m": (0.0, 5, True),
     "world.l_hit": (0.0, 10, False), "world.l_miss": (-10, 0.0, True),
     "world.l_min": (-50, 0.0, True), "world.l_max": (0.0, 50, False),
     "world.l_occupied": (-50, 50, True), "world.decay_s": (0.1, 1e6, True),
-    "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
+    "world.arc_max_m": (0.0, 100, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
     "world.track_gate_m": (0.01, 10, True), "world.track_timeout_s": (0.05, 60, True),
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
+    "world.mover_clear_m": (0.0, 10, True),
     "loop.rate_hz": (0.1, 100, True), "loop.route_max_age_s": (0.01, 10, True),
     "loop.telemetry_max_age_s": (0.05, 60, True), "loop.lidar_max_age_s": (0.05, 60, True),
     "loop.goal_tolerance_m": (0.01, 100, True), "loop.deviation_m": (0.01, 100, True),
     "loop.deviation_horizon_m": (0.1, 1000, True), "loop.min_upload_interval_s": (0.0, 60, True),
     "loop.end_margin_m": (0.0, 100, True), "loop.unreachable_after_s": (0.0, 3600, True),
+    "loop.blocked_give_up_s": (0.0, 36000, True),
     "loop.grid_update_period_s": (0.0, 60, True),
 }
 

@@ -33,10 +33,12 @@ def is_armed(heartbeat) -> bool:
 class Control:
     """Set modes, arm, and say things (STATUSTEXT) over one `Link`."""
 
-    def __init__(self, link: Link, timeout_s: float = 1.5, retries: int = 3) -> None:
+    def __init__(self, link: Link, timeout_s: float = 1.5, retries: int = 3,
+                 telemetry=None) -> None:
         self.link = link
         self.timeout_s = timeout_s
         self.retries = retries
+        self.telemetry = telemetry
 
     def set_mode(self, custom_mode: int) -> None:
         """MAV_CMD_DO_SET_MODE (param1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 = mode).
@@ -47,6 +49,9 @@ class Control:
                                (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode),
                                timeout_ap_s=self.timeout_s, retries=self.retries)
         log.info("mode %s requested", mode_name(custom_mode))
+        if self.telemetry is not None:  # accepted: believe it until the next heartbeat says
+            self.telemetry.custom_mode = custom_mode
+            self.telemetry.mode = mode_name(custom_mode)
 
     def try_set_mode(self, custom_mode: int) -> bool:
         """`set_mode` that logs instead of raising; True when acknowledged."""
@@ -62,6 +67,8 @@ class Control:
         self.link.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1 if arm else 0,),
                                timeout_ap_s=self.timeout_s, retries=self.retries)
         log.info("%s requested", "arm" if arm else "disarm")
+        if self.telemetry is not None:
+            self.telemetry.armed = arm
 
     def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
         """A STATUSTEXT from the companion (also logged)."""

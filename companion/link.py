@@ -266,8 +266,9 @@ class Link:
                 self._eof = True
             return None
 
-    def poll(self, timeout_s: float = 0.0) -> int:
-        """Receive and dispatch every message that arrives within `timeout_s` wall seconds.
+    def poll(self, timeout_s: float = 0.0, until: Callable[[], bool] | None = None) -> int:
+        """Receive and dispatch every message that arrives within `timeout_s` wall seconds
+        (returning early once `until()` is true).
 
         Returns the number of messages dispatched. Sends the own heartbeat when due.
         """
@@ -280,6 +281,8 @@ class Link:
             if msg is not None:
                 self._dispatch(msg)
                 n += 1
+                if until is not None and until():
+                    return n
                 continue
             self.send_heartbeat_if_due()
             remaining = deadline - self._wall()
@@ -411,7 +414,7 @@ class Link:
                 remaining = deadline - self._wall()
                 if remaining <= 0:
                     return None
-                self.poll(min(remaining, 0.02))
+                self.poll(min(remaining, 0.05), until=lambda: bool(found))
             return found[0]
         finally:
             for t in types:

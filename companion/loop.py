@@ -73,10 +73,25 @@ class GoalSpec:
         return geodetic_to_enu(self.lat_deg, self.lon_deg, home)
 
 
-def make_planner(grid: GridMap, goal_cells, params: dict):
-    """A `planner.fused.FusedPlanner` for `grid` and `goal_cells` with FusedParams(**params)."""
+def make_planner(grid: GridMap, goal_cells, cfg: Config):
+    """A `planner.fused.FusedPlanner` on `grid`: the occupancy already grown by the rover radius.
+
+    Because the grid carries the rover's size, the planner's own robot radius and inflation
+    are only the margin (`world.margin_m`), and its "is the rest of my path blocked" test sees
+    exactly what the companion's route check sees. `[planner]` keys of the config override any
+    FusedParams field.
+    """
     from planner.fused import FusedParams, FusedPlanner
 
+    w = cfg.world
+    margin_cells = w.margin_m / w.resolution_m
+    # weighted-contour A* (A* on length * (1 + w * height / 10), DESIGN's principled variant)
+    # keeps the contour map's preference for open space at A*'s cost: on the 400 x 240 corridor
+    # grid it plans in ~20 ms where the paper's greedy improved A* took ~0.9 s, and the loop
+    # replans globally whenever a new wall blocks the path.
+    params = {"robot_radius_cells": margin_cells, "inflation_cells": margin_cells,
+              "global_algorithm": "weighted-contour-astar"}
+    params.update(cfg.planner)
     return FusedPlanner(grid, goal_cells, FusedParams(**params))
 
 
@@ -92,7 +107,7 @@ class Companion:
         self.prior_map = prior_map
         self.telemetry = Telemetry(link)
         self.mission = MissionClient(link, cfg.mission.item_timeout_s, cfg.mission.retries)
-        self.control = Control(link, cfg.mission.item_timeout_s, 3)
+        self.control = Control(link, cfg.mission.item_timeout_s, 3, self.telemetry)
         self.world: WorldModel | None = None
         self.planner = None
         self.goal_m: tuple[float, float] | None = None
@@ -105,6 +120,7 @@ class Companion:
         self.holding_reason: str | None = None
         self._hold_sent = False
         self._no_route_since: float | None = None
+        self._blocked_since: float | None = None
         self._last_grid_s = -math.inf
         self._grid_version = -1
         self._pending_scan = None
@@ -116,7 +132,8 @@ class Companion:
         self.cycle_times_s: list[float] = []
         self.counters = {"cycles": 0, "cycle_overruns": 0, "uploads": 0, "upload_failures": 0,
                          "stale_routes": 0, "blocked_routes": 0, "no_route_cycles": 0,
-                         "holds": 0, "resyncs": 0, "scans": 0, "scans_without_pose": 0}
+                         "holds": 0, "resyncs": 0, "scans": 0, "scans_without_pose": 0,
+                         "scans_unstamped": 0}
         link.on("OBSTACLE_DISTANCE", self._on_scan)
         if bus is not None:
             try:
@@ -135,6 +152,14 @@ class Companion:
         if now - pose.stamp_s > self.cfg.loop.telemetry_max_age_s:
             self.counters["scans_without_pose"] += 1
             return
+        # the scan's own stamp (time since boot) picks the pose it was taken from, so a turning
+        # rover does not smear far hits sideways; a stamp on another clock falls back to the latest
+        t_scan = msg.time_usec / 1e6
+        at = self.telemetry.pose_at(t_scan) if abs(t_scan - pose.stamp_s) < 2.0 else None
+        if at is not None:
+            pose = at
+        else:
+            self.counters["scans_unstamped"] += 1
         scan = self.world.integrate(msg, pose.x_m, pose.y_m, pose.yaw_rad, now)
         if scan is None or len(scan.angle_rad) == 0:
             return
@@ -393,12 +418,10 @@ class Companion:
             return EXIT_REACHED
         return self._plan_and_upload(pose, now)
 
-    def _planning_inputs(self, pose):
+    def _planning_inputs(self):
         world = self.world
-        grid = world.planning_grid(keep_free_m=[(pose.x_m, pose.y_m), self.goal_m])
-        g0 = world.grid_template()
-        goal_c = g0.world_to_cell(*self.goal_m)
-        goal_cell = g0.cell_of(*goal_c)
+        grid = GridMap(world.hard_grid(), world.res, world.origin)
+        goal_cell = grid.cell_of(*grid.world_to_cell(*self.goal_m))
         return grid, goal_cell
 
     def _plan_and_upload(self, pose, now: float) -> int | None:
@@ -414,9 +437,9 @@ class Companion:
                      or now - self._last_grid_s >= lc.grid_update_period_s)
         try:
             if need_grid:
-                grid, goal_cell = self._planning_inputs(pose)
+                grid, goal_cell = self._planning_inputs()
                 if self.planner is None:
-                    self.planner = make_planner(grid, goal_cell, self.cfg.planner)
+                    self.planner = make_planner(grid, goal_cell, self.cfg)
                 else:
                     self.planner.set_grid(grid)
                 self._last_grid_s = now
@@ -425,30 +448,35 @@ class Companion:
                        t.vx_mps / world.res, t.vy_mps / world.res) for t in world.movers()]
             route = self.planner.update(pose=(x_c, y_c, pose.yaw_rad), obstacles=movers,
                                         now_s=now)
-        except PlanningError as exc:
+        except (PlanningError, TypeError) as exc:
             log.info("planner: %s", exc)
             route = None
         self.route = route
         if route is None or not route.found or len(route.points) == 0:
             self.counters["no_route_cycles"] += 1
-            return self._no_route(now, route.reason if route is not None else "planning error")
+            log.info("no route: %s %s", route.reason if route else "error",
+                     route.info if route else "")
         self.route_stamp_s = route.stamp_s
         route_m = g0.cells_to_world(route.points)
         mc = self.cfg.mission
         wps = routing.waypoints_from_route(
             route_m, (pose.x_m, pose.y_m), horizon_m=mc.horizon_m, simplify_tol_m=mc.simplify_tol_m,
             max_spacing_m=mc.max_spacing_m, first_wp_min_m=mc.first_wp_min_m,
-            max_items=mc.max_items)
+            max_items=mc.max_items, turn_spacing_m=mc.turn_spacing_m)
         if len(wps) == 0:
             return None
         check = np.vstack([[pose.x_m, pose.y_m], wps])
         if not world.route_is_clear(check, skip_m=world.res * 2):
             # never upload a route known to be blocked; keep a clear mission in use, else hold
             self.counters["blocked_routes"] += 1
+            log.info("route blocked near %s", world.last_block_m)
+            # the planner did not know: make it search again on the grid as it is now
+            self.planner = None
             if uploaded_blocked or self.uploaded_m is None or self.holding_reason:
                 return self._no_route(now, "route blocked")
             return None
         self._no_route_since = None
+        self._blocked_since = None
         to_goal = math.hypot(wps[-1][0] - self.goal_m[0], wps[-1][1] - self.goal_m[1]) < world.res or \
             routing.polyline_length(route_m) <= mc.horizon_m
         reason = self._upload_reason(pose, wps, now, uploaded_blocked, route)
@@ -509,6 +537,7 @@ class Companion:
             return
         log.info("uploaded %d waypoints (%s) in %.0f ms", len(wps), reason,
                  1000 * (time.perf_counter() - t0))
+        log.debug("waypoints %s", np.round(wps, 2).tolist())
         self.counters["uploads"] += 1
         self.uploaded_m = np.asarray(items_to_enu(items, self.home))
         self.uploaded_to_goal = to_goal
@@ -543,12 +572,23 @@ class Companion:
                 self.control.say("rover-planner: waiting for arming", mavlink.MAV_SEVERITY_INFO)
 
     def _no_route(self, now: float, reason: str) -> int | None:
-        if self._no_route_since is None:
-            self._no_route_since = now
+        """HOLD while there is no route. The goal is given up as unreachable after
+        `unreachable_after_s` of the global search failing on the known map (static), or after
+        `blocked_give_up_s` of local blockage (movers in the way, route checks failing)."""
+        static = reason in ("unreachable", "goal-blocked", "start-blocked", "goal inside")
+        if static:
+            if self._no_route_since is None:
+                self._no_route_since = now
+        else:
+            self._no_route_since = None
+        if self._blocked_since is None:
+            self._blocked_since = now
         log.debug("no route: %s", reason)
         self.hold("no route")
-        if now - self._no_route_since >= self.cfg.loop.unreachable_after_s:
-            return self._unreachable(reason or "no route")
+        if static and now - self._no_route_since >= self.cfg.loop.unreachable_after_s:
+            return self._unreachable(reason)
+        if now - self._blocked_since >= self.cfg.loop.blocked_give_up_s:
+            return self._unreachable(f"blocked for {self.cfg.loop.blocked_give_up_s:.0f} s")
         return None
 
     def _unreachable(self, reason: str) -> int:

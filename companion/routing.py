@@ -55,14 +55,33 @@ def simplify(points_m, tol_m: float) -> np.ndarray:
     return p[keep]
 
 
-def densify(points_m, max_spacing_m: float) -> np.ndarray:
-    """Split every leg longer than `max_spacing_m` into equal parts."""
+def turn_angles(points_m) -> np.ndarray:
+    """Absolute heading change (rad) at each vertex of a polyline (0 at both ends)."""
+    p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(p))
+    if len(p) < 3:
+        return out
+    d = np.diff(p, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    out[1:-1] = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
+    return out
+
+
+def densify(points_m, max_spacing_m: float, turn_spacing_m: float | None = None,
+            turn_rad: float = math.radians(20)) -> np.ndarray:
+    """Split every leg longer than `max_spacing_m` into equal parts; legs that end or start
+    at a vertex turning more than `turn_rad` are split to `turn_spacing_m` (when given), so a
+    follower that switches waypoints early (ArduPilot's WP_RADIUS) cuts turns only a little."""
     p = np.asarray(points_m, dtype=float).reshape(-1, 2)
     if len(p) < 2:
         return p.copy()
+    turns = turn_angles(p) > turn_rad
     out = [p[:1]]
-    for a, b in zip(p[:-1], p[1:]):
-        n = max(int(math.ceil(np.hypot(*(b - a)) / max_spacing_m)), 1)
+    for k, (a, b) in enumerate(zip(p[:-1], p[1:])):
+        spacing = max_spacing_m
+        if turn_spacing_m is not None and (turns[k] or turns[k + 1]):
+            spacing = min(spacing, turn_spacing_m)
+        n = max(int(math.ceil(np.hypot(*(b - a)) / spacing)), 1)
         t = np.linspace(0.0, 1.0, n + 1)[1:, None]
         out.append(a + (b - a) * t)
     return np.vstack(out)
@@ -93,12 +112,12 @@ def distances_to_polyline(pts, poly) -> np.ndarray:
 
 
 def waypoints_from_route(route_m, rover_xy, *, horizon_m: float, simplify_tol_m: float,
-                         max_spacing_m: float, first_wp_min_m: float, max_items: int
-                         ) -> np.ndarray:
+                         max_spacing_m: float, first_wp_min_m: float, max_items: int,
+                         turn_spacing_m: float | None = None) -> np.ndarray:
     """Waypoints (ENU m) for the autopilot from a route that starts at the rover.
 
     The route is cut at `horizon_m`, simplified (Douglas-Peucker, `simplify_tol_m`), legs are
-    split to at most `max_spacing_m`, points closer to the rover than `first_wp_min_m` are
+    split to at most `max_spacing_m` (`turn_spacing_m` next to turns), points closer to the rover than `first_wp_min_m` are
     dropped (so item 1 lies ahead and is not "reached" at once), and at most `max_items - 1`
     waypoints are kept (item 0 is home). The last point is kept whenever it lies beyond
     `first_wp_min_m`. Empty when the whole route lies within `first_wp_min_m` of the rover
@@ -109,7 +128,7 @@ def waypoints_from_route(route_m, rover_xy, *, horizon_m: float, simplify_tol_m:
         return p
     p = np.vstack([np.asarray(rover_xy, float)[None, :], p])
     p = truncate(p, horizon_m)
-    p = densify(simplify(p, simplify_tol_m), max_spacing_m)
+    p = densify(simplify(p, simplify_tol_m), max_spacing_m, turn_spacing_m)
     d = np.hypot(*(p - np.asarray(rover_xy, float)).T)
     ahead = np.nonzero(d >= first_wp_min_m)[0]
     if len(ahead) == 0:

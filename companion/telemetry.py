@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from companion.control import is_armed, mode_name
@@ -46,6 +47,7 @@ class Telemetry:
         self.mission_total: int | None = None
         self.last_reached: int | None = None
         self.statustexts: list[str] = []
+        self._history: deque = deque(maxlen=40)  # recent poses, for scans stamped in between
         for t, h in (("GLOBAL_POSITION_INT", self._on_gpi), ("ATTITUDE", self._on_attitude),
                      ("HOME_POSITION", self._on_home), ("HEARTBEAT", self._on_heartbeat),
                      ("MISSION_CURRENT", self._on_mission_current),
@@ -60,11 +62,21 @@ class Telemetry:
         self.home = None
 
     def _on_gpi(self, msg) -> None:
+        if self._gpi is not None and msg.time_boot_ms < self._gpi.time_boot_ms:
+            self._history.clear()  # reboot: time went backwards
         self._gpi = msg
+        pose = self.pose()
+        if pose is not None:
+            self._history.append(pose)
 
     def _on_attitude(self, msg) -> None:
         self._yaw_ned = float(msg.yaw)
         self._yaw_stamp_s = msg.time_boot_ms / 1000.0
+        h = self._history
+        if h and abs(h[-1].stamp_s - self._yaw_stamp_s) < 1e-6:  # same instant: better yaw
+            last = h[-1]
+            h[-1] = Pose(last.x_m, last.y_m, ned_yaw_to_enu(self._yaw_ned), last.vx_mps,
+                         last.vy_mps, last.stamp_s)
 
     def _on_home(self, msg) -> None:
         home = Home.from_int(msg.latitude, msg.longitude, msg.altitude)
@@ -106,6 +118,31 @@ class Telemetry:
             if yaw is None:
                 yaw = ned_yaw_to_enu(self._yaw_ned) if self._yaw_ned is not None else 0.0
         return Pose(x_m, y_m, yaw, vx, vy, stamp_s)
+
+    def pose_at(self, t_s: float, max_extrapolation_s: float = 0.3) -> Pose | None:
+        """The pose at autopilot time `t_s`, interpolated between reported poses (position
+        linearly, yaw along the shorter arc), extrapolated at most `max_extrapolation_s`
+        past the latest; None when `t_s` lies outside what is known."""
+        h = self._history
+        if not h:
+            return None
+        if t_s >= h[-1].stamp_s:
+            last = h[-1]
+            dt = t_s - last.stamp_s
+            if dt > max_extrapolation_s:
+                return None
+            return Pose(last.x_m + last.vx_mps * dt, last.y_m + last.vy_mps * dt, last.yaw_rad,
+                        last.vx_mps, last.vy_mps, t_s)
+        if t_s < h[0].stamp_s:
+            return None
+        for a, b in zip(reversed(list(h)[:-1]), reversed(h)):
+            if a.stamp_s <= t_s <= b.stamp_s:
+                span = b.stamp_s - a.stamp_s
+                f = 0.0 if span <= 0 else (t_s - a.stamp_s) / span
+                dyaw = (b.yaw_rad - a.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+                return Pose(a.x_m + (b.x_m - a.x_m) * f, a.y_m + (b.y_m - a.y_m) * f,
+                            a.yaw_rad + dyaw * f, b.vx_mps, b.vy_mps, t_s)
+        return None
 
     def pose_age_s(self, now_s: float) -> float:
         """Autopilot seconds since the latest position (inf when none)."""

@@ -61,6 +61,11 @@ class Scan:
     half_width_rad: float
     close_readings: int = 0
     bad_readings: int = 0
+    ref_enu_rad: float = 0.0
+    offset_deg: float = 0.0
+    increment_deg: float = 5.0
+    table_m: np.ndarray | None = None      # per sector index 0..360/inc-1: reading m, NaN unusable
+    table_nothing: np.ndarray | None = None
 
 
 def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
@@ -92,8 +97,14 @@ def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
     body_deg = offset_deg + idx * inc_deg
     angle = ref_enu - np.radians(body_deg)        # clockwise in the sensor frame
     angle = (angle + math.pi) % (2 * math.pi) - math.pi
+    n_total = int(round(360.0 / inc_deg))
+    table = np.full(max(n_total, n_used), np.nan)
+    table[:n_used] = np.where(valid, rng, np.nan)
+    tnothing = np.zeros(len(table), dtype=bool)
+    tnothing[:n_used] = nothing & valid
     return Scan(angle[valid], rng[valid], nothing[valid], min_cm / 100.0, max_cm / 100.0,
-                math.radians(inc_deg) / 2.0, int(close.sum()), int(bad.sum()))
+                math.radians(inc_deg) / 2.0, int(close.sum()), int(bad.sum()),
+                ref_enu, offset_deg, inc_deg, table, tnothing)
 
 
 @dataclass
@@ -107,6 +118,7 @@ class Track:
     vy_mps: float = 0.0
     last_s: float = 0.0
     hits: int = 1
+    moved_in: int = 0       # scans in which it stood on cells known to be free before
 
     @property
     def speed_mps(self) -> float:
@@ -158,9 +170,8 @@ class WorldModel:
         self._hard_disk = _disk(cfg.rover_radius_m / self.res)
         self._static_plan = np.zeros(self.shape, dtype=bool)
         self._static_hard = np.zeros(self.shape, dtype=bool)
-        self._sensed_plan = np.zeros(self.shape, dtype=bool)
-        self._sensed_hard = np.zeros(self.shape, dtype=bool)
         self.tracks: list[Track] = []
+        self.last_block_m: tuple[float, float] | None = None  # where route_is_clear failed
         self.version = 0
         self.scans = 0
         self.last_scan_s: float | None = None
@@ -249,8 +260,15 @@ class WorldModel:
             self.counters["empty_scans"] += 1
             return scan
         self._decay(now_s)
+        # what the map said of each hit cell before this scan: free there means something moved in
+        hit = ~scan.nothing
+        hi_, hj_ = self._cells_of(pose_x_m + scan.range_m[hit] * np.cos(scan.angle_rad[hit]),
+                                  pose_y_m + scan.range_m[hit] * np.sin(scan.angle_rad[hit]))
+        on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
+        was_free = np.zeros(len(hi_), dtype=bool)
+        was_free[on] = self.logodds[hj_[on], hi_[on]] < 0.0
         self._integrate_scan(scan, pose_x_m, pose_y_m)
-        self._update_tracks(scan, pose_x_m, pose_y_m, now_s)
+        self._update_tracks(scan, pose_x_m, pose_y_m, now_s, was_free)
         self.last_scan_s = now_s
         self.scans += 1
         return scan
@@ -272,20 +290,15 @@ class WorldModel:
         dy = self.ys_m[rs][:, None] - py
         r = np.hypot(dx, dy)
         bearing = np.arctan2(dy, dx)
-        # sector lookup: nearest sector centre within its half width
-        order = np.argsort(scan.angle_rad)
-        a_sorted = scan.angle_rad[order]
-        k = np.searchsorted(a_sorted, bearing)
-        k_lo = (k - 1) % len(a_sorted)
-        k_hi = k % len(a_sorted)
-        d_lo = np.abs((bearing - a_sorted[k_lo] + np.pi) % (2 * np.pi) - np.pi)
-        d_hi = np.abs((bearing - a_sorted[k_hi] + np.pi) % (2 * np.pi) - np.pi)
-        use_hi = d_hi < d_lo
-        sec = np.where(use_hi, order[k_hi], order[k_lo])
-        dang = np.where(use_hi, d_hi, d_lo)
-        covered = dang <= scan.half_width_rad + 1e-9
-        reading = scan.range_m[sec]
-        nothing = scan.nothing[sec]
+        # sector of each cell: sectors are uniform, centred on offset + i * increment clockwise
+        cw_deg = np.degrees(scan.ref_enu_rad - bearing) - scan.offset_deg
+        n_tab = len(scan.table_m)
+        sec = np.floor(cw_deg / scan.increment_deg + 0.5).astype(np.int64) % int(round(360.0 / scan.increment_deg))
+        sec = np.minimum(sec, n_tab - 1)
+        reading = scan.table_m[sec]
+        nothing = scan.table_nothing[sec]
+        covered = ~np.isnan(reading)
+        reading = np.where(covered, reading, 0.0)
         half_diag = self.res * 0.7072
         miss = covered & np.where(nothing, r <= scan.max_range_m, r < reading - half_diag)
         lo = self.logodds[rs, cs]
@@ -294,6 +307,7 @@ class WorldModel:
         hit = ~scan.nothing
         hx = px + scan.range_m[hit] * np.cos(scan.angle_rad[hit])
         hy = py + scan.range_m[hit] * np.sin(scan.angle_rad[hit])
+        hx, hy = self._arc_hits(scan, hx, hy, px, py)
         hi_, hj_ = self._cells_of(hx, hy)
         on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
         hi_, hj_ = hi_[on], hj_[on]
@@ -308,25 +322,27 @@ class WorldModel:
         lo = self.logodds[rs, cs]
         lo[self_disc] = np.minimum(lo[self_disc], 0.0)
         self.logodds[rs, cs] = lo
-        self._refresh_sensed_window(px, py, reach)
-
-    def _refresh_sensed_window(self, px: float, py: float, reach_m: float) -> None:
-        pad = self.cfg.rover_radius_m + self.cfg.margin_m + 2 * self.res
-        rs, cs = self._window(px, py, reach_m + pad)
-        occ = self.logodds[rs, cs] > self.cfg.l_occupied
-        plan = _dilate(occ, self._plan_disk)
-        hard = _dilate(occ, self._hard_disk)
-        # keep the band at the window's edge from the old values (its sources may lie outside)
-        m = int(math.ceil(pad / self.res))
-        inner = (slice(m if rs.start > 0 else 0, plan.shape[0] - (m if rs.stop < self.shape[0] else 0)),
-                 slice(m if cs.start > 0 else 0, plan.shape[1] - (m if cs.stop < self.shape[1] else 0)))
-        tgt_p = self._sensed_plan[rs, cs]
-        tgt_h = self._sensed_hard[rs, cs]
-        tgt_p[inner] = plan[inner]
-        tgt_h[inner] = hard[inner]
-        tgt_p |= plan
-        tgt_h |= hard
         self.version += 1
+
+    def _arc_hits(self, scan: Scan, hx, hy, px: float, py: float):
+        """Hit points plus, for readings within `arc_max_m`, the whole arc of the sector's
+        wedge at the reading (the reading is the minimum over the wedge, so something lies on
+        that arc): one point per 5 deg sector would leave holes in a wall that a planner
+        squeezes through. An arc covers only its own wedge, so it never closes a gap that a
+        neighbouring sector sees through. Farther readings keep the centre point only."""
+        hit = ~scan.nothing
+        ang = scan.angle_rad[hit]
+        rng = scan.range_m[hit]
+        near = rng <= self.cfg.arc_max_m
+        if not near.any():
+            return hx, hy
+        ang, rng = ang[near], rng[near]
+        n = int(np.ceil(2 * scan.half_width_rad * rng.max() / (self.res * 0.5))) + 1
+        f = np.linspace(-1.0, 1.0, n)[None, :] * scan.half_width_rad * 0.98
+        a = ang[:, None] + f
+        x = px + rng[:, None] * np.cos(a)
+        y = py + rng[:, None] * np.sin(a)
+        return np.concatenate([hx, x.ravel()]), np.concatenate([hy, y.ravel()])
 
     def _decay(self, now_s: float) -> None:
         """Pull every cell towards unknown (log-odds 0), once a second, time constant decay_s."""
@@ -340,19 +356,21 @@ class WorldModel:
         if dt <= 0:
             return
         self.logodds *= np.float32(math.exp(-dt / self.cfg.decay_s))
-        occ = self.logodds > self.cfg.l_occupied
-        self._sensed_plan = _dilate(occ, self._plan_disk)
-        self._sensed_hard = _dilate(occ, self._hard_disk)
         self.version += 1
 
     # --- tracker -------------------------------------------------------------------------
-    def _clusters(self, scan: Scan, px: float, py: float) -> list[tuple[float, float, float]]:
+    def _clusters(self, scan: Scan, px: float, py: float, was_free=None
+                  ) -> list[tuple[float, float, float, bool]]:
+        """(x, y, r, moved_in) per cluster of this scan's hits; `moved_in` when any of its
+        hits fall on cells the map knew as free (something moved there)."""
         hit = ~scan.nothing
         if not hit.any():
             return []
         order = np.argsort(scan.angle_rad[hit])
         ang = scan.angle_rad[hit][order]
         rng = scan.range_m[hit][order]
+        free = (np.zeros(len(order), dtype=bool) if was_free is None
+                else np.asarray(was_free, dtype=bool)[order])
         pts = np.column_stack([px + rng * np.cos(ang), py + rng * np.sin(ang)])
         gaps = np.hypot(*np.diff(np.vstack([pts, pts[:1]]), axis=0).T)
         # angular adjacency: consecutive sectors only (a missing sector splits a cluster)
@@ -382,18 +400,20 @@ class WorldModel:
             # the sensor sees the near side: push the centre away by half the radius
             ux, uy = cx - px, cy - py
             norm = math.hypot(ux, uy) or 1.0
-            out.append((cx + ux / norm * r_m * 0.5, cy + uy / norm * r_m * 0.5, r_m))
+            out.append((cx + ux / norm * r_m * 0.5, cy + uy / norm * r_m * 0.5, r_m,
+                        bool(free[c].any())))
         return out
 
-    def _update_tracks(self, scan: Scan, px: float, py: float, now_s: float) -> None:
+    def _update_tracks(self, scan: Scan, px: float, py: float, now_s: float,
+                       was_free=None) -> None:
         cfg = self.cfg
-        dets = self._clusters(scan, px, py)
+        dets = self._clusters(scan, px, py, was_free)
         used = set()
         for t in self.tracks:
             dt = now_s - t.last_s
             pred = (t.x_m + t.vx_mps * dt, t.y_m + t.vy_mps * dt)
             best, best_d = None, cfg.track_gate_m
-            for k, (x, y, _r) in enumerate(dets):
+            for k, (x, y, _r, _m) in enumerate(dets):
                 if k in used:
                     continue
                 d = math.hypot(x - pred[0], y - pred[1])
@@ -402,22 +422,25 @@ class WorldModel:
             if best is None:
                 continue
             used.add(best)
-            x, y, r = dets[best]
+            x, y, r, moved_in = dets[best]
+            t.moved_in += int(moved_in)
             if dt > 1e-6:
                 a = 0.35
                 t.vx_mps = (1 - a) * t.vx_mps + a * (x - t.x_m) / dt
                 t.vy_mps = (1 - a) * t.vy_mps + a * (y - t.y_m) / dt
             t.x_m, t.y_m, t.r_m, t.last_s = x, y, 0.7 * t.r_m + 0.3 * r, now_s
             t.hits += 1
-        for k, (x, y, r) in enumerate(dets):
+        for k, (x, y, r, moved_in) in enumerate(dets):
             if k not in used:
-                self.tracks.append(Track(x, y, r, last_s=now_s))
+                self.tracks.append(Track(x, y, r, last_s=now_s, moved_in=int(moved_in)))
         self.tracks = [t for t in self.tracks if now_s - t.last_s <= cfg.track_timeout_s]
 
     def movers(self, now_s: float | None = None) -> list[Track]:
-        """Tracks confirmed as moving (enough hits, speed over `mover_min_speed_mps`)."""
+        """Tracks confirmed as moving: enough hits, speed over `mover_min_speed_mps`, and seen
+        at least twice on cells the map knew as free (a wall whose nearest point slides along
+        with a passing rover never does)."""
         return [t for t in self.tracks if t.hits >= self.cfg.mover_min_hits
-                and t.speed_mps >= self.cfg.mover_min_speed_mps]
+                and t.moved_in >= 2 and t.speed_mps >= self.cfg.mover_min_speed_mps]
 
     # --- what the planner sees -----------------------------------------------------------
     def occupied(self) -> np.ndarray:
@@ -427,9 +450,10 @@ class WorldModel:
     def planning_grid(self, keep_free_m=()) -> GridMap:
         """The inflated grid for planning; discs of the inflation radius around the points in
         `keep_free_m` (the rover, the goal) are carved free unless blocked by the hard grid."""
-        plan = self._static_plan | self._sensed_plan
+        sensed = self.logodds > self.cfg.l_occupied
+        plan = self._static_plan | _dilate(sensed, self._plan_disk)
         if keep_free_m:
-            hard = self._static_hard | self._sensed_hard
+            hard = self.hard_grid()
             carve_r = self.cfg.rover_radius_m + self.cfg.margin_m + self.res
             for x_m, y_m in keep_free_m:
                 rs, cs = self._window(x_m, y_m, carve_r)
@@ -445,17 +469,40 @@ class WorldModel:
                     plan[int(j), int(i)] = False
         return GridMap(plan, self.res, self.origin)
 
-    def hard_grid(self) -> np.ndarray:
-        """Occupancy inflated by the rover radius: a rover centre in a True cell touches."""
-        return self._static_hard | self._sensed_hard
+    def _sensed_without_movers(self) -> np.ndarray:
+        """Sensed occupancy with the cells of confirmed movers (and the trail a mover leaves
+        for a scan or two) removed: movers go to the planner as dynamic obstacles instead, so
+        one pacing a corridor is followed or passed, not taken for a wall."""
+        sensed = self.logodds > self.cfg.l_occupied
+        for t in self.movers():
+            reach = t.r_m + self.cfg.mover_clear_m
+            rs, cs = self._window(t.x_m, t.y_m, reach)
+            dx = self.xs_m[cs][None, :] - t.x_m
+            dy = self.ys_m[rs][:, None] - t.y_m
+            sub = sensed[rs, cs]
+            sub[np.hypot(dx, dy) <= reach] = False
+            sensed[rs, cs] = sub
+        return sensed
 
-    def route_is_clear(self, points_m, skip_m: float = 0.0) -> bool:
-        """True when the polyline `points_m` (ENU) stays out of the hard grid, sampled every
-        half cell, ignoring its first `skip_m` metres (the rover may stand near a wall)."""
+    def hard_grid(self, without_movers: bool | None = None) -> np.ndarray:
+        """Occupancy inflated by the rover radius: a rover centre in a True cell touches.
+        Confirmed movers are left out (see `_sensed_without_movers`) when asked (default:
+        `WorldConfig.remove_movers`)."""
+        if without_movers is None:
+            without_movers = self.cfg.remove_movers
+        sensed = (self._sensed_without_movers() if without_movers
+                  else self.logodds > self.cfg.l_occupied)
+        return self._static_hard | _dilate(sensed, self._hard_disk)
+
+    def route_is_clear(self, points_m, skip_m: float = 0.0, movers_within_m: float = 3.0) -> bool:
+        """True when the polyline `points_m` (ENU) keeps the rover radius from every occupied
+        cell centre, sampled every half cell, ignoring its first `skip_m` metres (the rover may
+        stand near a wall), and keeps rover radius + mover radius from every confirmed mover
+        over its first `movers_within_m` metres (farther on, the mover will have moved).
+        Off-grid counts as blocked."""
         pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
         if len(pts) == 0:
             return False
-        hard = self.hard_grid()
         samples = [pts[:1]]
         for a, b in zip(pts[:-1], pts[1:]):
             n = max(int(math.ceil(np.hypot(*(b - a)) / (self.res * 0.5))), 1)
@@ -463,12 +510,40 @@ class WorldModel:
             samples.append(a + (b - a) * t)
         s = np.vstack(samples)
         along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(s, axis=0).T))])
-        s = s[along >= skip_m]
-        i, j = self._cells_of(s[:, 0], s[:, 1])
-        on = (i >= 0) & (i < self.shape[1]) & (j >= 0) & (j < self.shape[0])
+        keep = along >= skip_m
+        near_part = s[keep & (along <= movers_within_m)]
+        for t in (self.movers() if self.cfg.remove_movers else ()):
+            if len(near_part) and np.hypot(near_part[:, 0] - t.x_m, near_part[:, 1] - t.y_m).min() \
+                    < t.r_m + self.cfg.rover_radius_m:
+                self.last_block_m = (t.x_m, t.y_m)
+                return False
+        s = s[keep]
+        if len(s) == 0:
+            return True
+        # cells whose centre lies within the rover radius of a sample point
+        k = int(math.ceil(self.cfg.rover_radius_m / self.res)) + 1
+        dj, di = np.mgrid[-k:k + 1, -k:k + 1]
+        di, dj = di.ravel(), dj.ravel()
+        i0, j0 = self._cells_of(s[:, 0], s[:, 1])
+        ii = i0[:, None] + di[None, :]
+        jj = j0[:, None] + dj[None, :]
+        cx = self.origin[0] + (ii + 0.5) * self.res
+        cy = self.origin[1] + (jj + 0.5) * self.res
+        near = np.hypot(cx - s[:, 0:1], cy - s[:, 1:2]) < self.cfg.rover_radius_m
+        ii, jj = ii[near], jj[near]
+        on = (ii >= 0) & (ii < self.shape[1]) & (jj >= 0) & (jj < self.shape[0])
         if not on.all():
+            self.last_block_m = None
             return False
-        return not bool(hard[j, i].any())
+        sensed = (self._sensed_without_movers() if self.tracks and self.cfg.remove_movers
+                  else None)
+        bad = self.static[jj, ii] | (sensed[jj, ii] if sensed is not None
+                                     else self.logodds[jj, ii] > self.cfg.l_occupied)
+        if bad.any():
+            k = int(np.argmax(bad))
+            self.last_block_m = (float(self.xs_m[ii[k]]), float(self.ys_m[jj[k]]))
+            return False
+        return True
 
     def is_blocked_m(self, x_m: float, y_m: float) -> bool:
         """True when the ENU point lies in a raw occupied cell (or off the grid)."""
