@@ -266,3 +266,45 @@ def test_a_mover_touching_the_robot_does_not_freeze_it():
     clear = [min_clearance(route.points[k:k + 1], None, [mover]) for k in range(len(route.points))]
     assert clear[0] < ROBOT_R                 # it starts in contact
     assert min(clear[10:]) >= ROBOT_R - 1e-9  # and is out of it within 10 points (2 cells)
+
+
+def test_companion_scale_robot_among_movers():
+    """Quarter-metre cells: a 2.2-cell robot, 1.2-cell movers at 2 cells/s, 80x80 maps (the
+    random maps scaled 4x). Every reachable goal is reached; every local route keeps the robot
+    radius from the movers whenever the robot itself is clear of them, and from the walls."""
+    from rover_planner.bench_fused import _advance
+
+    r_cells = 2.2
+    params = FusedParams(robot_radius_cells=r_cells, inflation_cells=r_cells, interval_cells=4.0)
+    outcomes = []
+    for seed in (0, 1, 4, 5, 7):
+        small, s0, t0, _ = random_world(seed)
+        grid = GridMap(np.kron(small.occupied, np.ones((4, 4), dtype=bool)))
+        start = (s0[0] * 4 + 1.5, s0[1] * 4 + 1.5)
+        goal = (t0[0] * 4 + 1.5, t0[1] * 4 + 1.5)
+        movers = random_obstacles(grid, 20, seed=seed, radius=1.2, speed=2.0,
+                                  keep_away=[start, goal], min_distance=8.0)
+        planner = FusedPlanner(grid, goal, params)
+        pose = np.array(start)
+        outcome = "timeout"
+        for k in range(600):
+            route = planner.update((pose[0], pose[1], 0.0), movers, 0.1 * k)
+            if route.reason in ("unreachable", "at-goal"):
+                outcome = route.reason
+                break
+            if route.found:
+                local = route.points[:route.info["local_points"]]
+                if min_clearance(local[:1], None, movers) >= r_cells:
+                    assert min_clearance(local, None, movers) >= r_cells - 1e-9
+                # starts and goals may sit nearer a wall than the radius: no closer than they
+                ends = min(min_clearance(local[:1], grid), min_clearance(local[-1:], grid))
+                assert min_clearance(local, grid) >= min(r_cells, ends) - 1e-9
+                pose = np.array(_advance(route.points, 0.4))
+            moved = [o.at(0.1) for o in movers]
+            movers = [m if grid.is_free(m.x, m.y)
+                      and math.dist((m.x, m.y), pose) > m.radius + r_cells + 0.3 else
+                      DynamicObstacle(o.x, o.y, o.radius, -o.vx, -o.vy)
+                      for o, m in zip(movers, moved)]
+        outcomes.append(outcome)
+    # seed 4's only way is a 4-cell gap, narrower than the robot: unreachable, said at once
+    assert outcomes == ["at-goal", "at-goal", "unreachable", "at-goal", "at-goal"]
