@@ -130,7 +130,7 @@ def _before(fa, ga, fb, gb):
     return fa < fb or (fa == fb and ga > gb)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def heap_push(hf, hg, hv, n, f, gval, v):
     """Insert (f, g, v) into the binary heap of size n held in hf/hg/hv; the caller grows it."""
     i = n
@@ -148,7 +148,7 @@ def heap_push(hf, hg, hv, n, f, gval, v):
     hv[i] = v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def heap_pop(hf, hg, hv, n):
     """Remove the top of the heap of size n (> 0); returns its node (the heap shrinks to n-1).
 
