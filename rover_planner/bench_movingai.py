@@ -9,8 +9,9 @@ a test: it steps diagonally between two blocked cells, and it prefers a two-diag
 cost 2 to a straight pair of steps of cost 2.5.) We give it weights 1.0 (free)
 and inf (blocked, never entered), the same start and goal, and time its whole call (its wrapper
 flattens the weights each call; ours pads the grid each call: both pay their setup). We report
-its path's true length (diagonals sqrt 2) beside the scenario's optimum; it is usually longer,
-and may cut corners, because it optimises another cost. Ours are timed through `planner.plan`,
+its path's true length (diagonals sqrt 2) beside the scenario's optimum: it differs because it
+optimises another cost (longer where unit diagonals mislead it, shorter where it cuts corners,
+as in the 1-wide maze). Ours are timed through `planner.plan`,
 the public API, validation included. The heapq reference is the same exact search as `astar`
 in plain Python. Scenarios run longest first (the hardest); each is timed once.
 """
