@@ -344,7 +344,7 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     st = SearchState(free.size, s, _heuristic(s, wp, t % wp, t // wp, octile))
     weighted = height is not None
     h_flat = padded_values(height) if weighted else np.zeros(1)
-    remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
+    remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])

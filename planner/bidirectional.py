@@ -194,7 +194,7 @@ def solve_bidirectional_astar(grid: GridMap, start, goal, *, obstacles=(), seed=
     fw, bw = _Side(free.size, s, half), _Side(free.size, t, half)  # p(start) = d/2, -p(goal) = d/2
     state = np.array([1, 1, 0, 2, -1], dtype=np.int64)
     mu = np.array([np.inf])
-    remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
+    remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(state[2])

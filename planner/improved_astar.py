@@ -198,7 +198,7 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     hf, hg, hv = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int32)
     state = np.array([0, 1, 1, s], dtype=np.int64)
     octile = params.heuristic == "octile"
-    remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
+    remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     name = "improved-astar"
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)

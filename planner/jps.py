@@ -240,7 +240,7 @@ def solve_jps(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     hf, hg, hv = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int32)
     hf[0], hg[0], hv[0] = _heuristic(s, wp, t % wp, t // wp, octile), 0.0, s
     state = np.array([1, 0, 1], dtype=np.int64)
-    remaining = max_expansions if max_expansions is not None else np.iinfo(np.int64).max
+    remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(state[1])

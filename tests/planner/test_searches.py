@@ -181,6 +181,8 @@ def test_budgets_end_the_search():
         r = plan(grid, (0, 0), (101, 100), algorithm=alg, max_expansions=50)
         assert not r.found and r.info["reason"] == "max_expansions", alg
         assert r.expanded <= 50 + 1
+        assert plan(grid, (0, 0), (101, 100), algorithm=alg, max_expansions=50.0).expanded \
+            == r.expanded  # a float budget is accepted as its integer
         calls = []
         r = plan(grid, (0, 0), (101, 100), algorithm=alg,
                  should_stop=lambda: calls.append(1) or True)
