@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from planner.grid import GridMap
-from planner.metrics import CLEARANCE_SEARCH_CELLS, polyline_min_clearance
+from planner.metrics import CLEARANCE_SEARCH_CELLS, polyline_min_clearance, segment_clearances
 from planner.obstacles import obstacle_array
 
 
@@ -141,20 +141,19 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     check = grid is not None or len(obstacles) > 0
     occ = grid.occupied if grid is not None else np.zeros((1, 1), dtype=bool)
 
-    none = np.zeros((0, 5))
+    use_grid = grid is not None
 
     def clearance(q) -> np.ndarray:
         # to the grid and to the circles apart: a path near a wall may not trade the wall's
         # slack for a mover's
-        st = (polyline_min_clearance(occ, True, q, none, spacing, CLEARANCE_SEARCH_CELLS)
-              if grid is not None else math.inf)
-        dy = (polyline_min_clearance(occ, False, q, obstacles, spacing, CLEARANCE_SEARCH_CELLS)
-              if len(obstacles) else math.inf)
-        return np.array([st, dy])
+        return segment_clearances(occ, use_grid, q, obstacles, spacing,
+                                  CLEARANCE_SEARCH_CELLS).min(axis=0)
 
+    per_seg = (segment_clearances(occ, use_grid, p, obstacles, spacing, CLEARANCE_SEARCH_CELLS)
+               if check else None)
     # the unfitted path's clearance (one number); each component of a fitted segment keeps it,
     # and, with `required_clearance`, min(required, the segment's own unfitted component)
-    floor = float(clearance(p).min()) if check else math.inf
+    floor = float(per_seg.min()) if check else math.inf
     need = -math.inf if required_clearance is None else float(required_clearance)
     out = p.copy()
     counts = [0, 0]
@@ -170,7 +169,7 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
         ok = float(np.hypot(*(seg - piece).T).max()) <= max_deviation_cells
         if ok and check:
             own = floor if need == -math.inf else np.maximum(
-                floor, np.minimum(need, clearance(piece)))
+                floor, np.minimum(need, per_seg[a:z].min(axis=0)))
             ok = bool((clearance(seg) >= own - 1e-9).all())
         if ok:
             out[a:z + 1] = seg

@@ -157,6 +157,36 @@ def polyline_min_clearance(occ, use_grid, pts, obs, spacing, rmax):
     return best
 
 
+@njit(cache=True)
+def segment_clearances(occ, use_grid, pts, obs, spacing, rmax):
+    """Per segment of the polyline `pts` ((n, 2) -> (max(n - 1, 1), 2)): the smallest
+    clearance (cells) to blocked/off-map cells of `occ` (column 0, inf without `use_grid`,
+    capped at rmax) and to circle edges (column 1, inf without circles), sampled every
+    <= `spacing` cells, both ends included. A single point gives one row."""
+    n = pts.shape[0]
+    rows = max(n - 1, 1)
+    out = np.full((rows, 2), np.inf)
+    for k in range(rows):
+        ax, ay = pts[k, 0], pts[k, 1]
+        bx, by = pts[min(k + 1, n - 1), 0], pts[min(k + 1, n - 1), 1]
+        dx = bx - ax
+        dy = by - ay
+        steps = max(1, int(math.ceil(math.sqrt(dx * dx + dy * dy) / spacing)))
+        for q in range(steps + 1):
+            t = q / steps
+            px = ax + dx * t
+            py = ay + dy * t
+            if use_grid:
+                c = static_clearance_at(occ, px, py, rmax)
+                if c < out[k, 0]:
+                    out[k, 0] = c
+            for m in range(obs.shape[0]):
+                d = math.sqrt((px - obs[m, 0]) ** 2 + (py - obs[m, 1]) ** 2) - obs[m, 2]
+                if d < out[k, 1]:
+                    out[k, 1] = d
+    return out
+
+
 def densify(path, spacing: float = 0.1) -> np.ndarray:
     """The polyline resampled so that no two consecutive points are more than `spacing` cells
     apart (the original vertices are kept)."""
