@@ -86,13 +86,17 @@ class MissionStore:
         self.home = home
         self.lists: dict[int, list[MissionItem]] = {MISSION: [home], FENCE: [], RALLY: []}
         self.version = 0
+        self._views: dict[int, tuple[MissionItem, ...]] = {}
 
-    def items(self, mission_type: int = MISSION) -> list[MissionItem]:
+    def items(self, mission_type: int = MISSION) -> tuple[MissionItem, ...]:
         """The stored items of one mission type (waypoints: item 0 rewritten to home)."""
-        items = self.lists.get(mission_type, [])
-        if mission_type == MISSION and items:
-            return [self.home] + items[1:]
-        return list(items)
+        view = self._views.get(mission_type)
+        if view is None:
+            items = self.lists.get(mission_type, [])
+            if mission_type == MISSION and items:
+                items = [self.home] + items[1:]
+            view = self._views[mission_type] = tuple(items)
+        return view
 
     def count(self, mission_type: int = MISSION) -> int:
         """Number of stored items of one type (waypoints count home)."""
@@ -106,6 +110,7 @@ class MissionStore:
                 items = [self.home]
             self.version += 1
         self.lists[mission_type] = items
+        self._views.pop(mission_type, None)
 
 
 Send = Callable[[object, object], None]   # (link, MAVLink message) -> None

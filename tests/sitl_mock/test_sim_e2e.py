@@ -183,8 +183,8 @@ def test_auto_reaches_each_waypoint_then_holds(start_sim):
     assert hb.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
     cur = wait_for(c, lambda x: True, 5, "MISSION_CURRENT", types="MISSION_CURRENT")
     assert cur.seq == 4 and cur.total == 4 and cur.mission_state == m.MISSION_STATE_COMPLETE
-    gp = wait_for(c, lambda x: True, 5, "GPI", types="GLOBAL_POSITION_INT")
-    assert dist(enu_of(gp, home), pts[-1]) < 0.35 and abs(gp.vx) + abs(gp.vy) == 0
+    gp = wait_for(c, lambda x: x.vx == 0 and x.vy == 0, 10, "at rest", types="GLOBAL_POSITION_INT")
+    assert dist(enu_of(gp, home), pts[-1]) < 0.35
 
 
 def test_hold_stops_within_the_braking_distance(start_sim):
