@@ -512,3 +512,22 @@ def test_bad_input_is_one_line_and_exit_2():
                            text=True, timeout=30)
         assert p.returncode == 2, args
         assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_latency_is_one_way_sim_time_in_each_direction(start_sim):
+    sim = start_sim("--world", "open-field", "--latency-ms", "500", "--speedup", "2")
+    c = sim.connect()
+    t0 = wait_for(c, lambda x: True, 5, "GPI", types="GLOBAL_POSITION_INT").time_boot_ms
+    c.mav.command_long_send(sim.sysid, 1, 31996, 0, 0, 0, 0, 0, 0, 0, 0)
+    while True:   # the ACK, then the first position sent after it
+        msg = c.recv_match(type=["COMMAND_ACK", "GLOBAL_POSITION_INT"], blocking=True, timeout=10)
+        assert msg is not None
+        if msg.get_type() == "COMMAND_ACK":
+            assert msg.command == 31996
+            break
+        last = msg.time_boot_ms
+    after = wait_for(c, lambda x: True, 5, "GPI", types="GLOBAL_POSITION_INT").time_boot_ms
+    # GPI(t0) reached us 0.5 s after t0; the command took 0.5 s to arrive: the ACK left at
+    # >= t0 + 1 s; everything after it too (one tick of slack)
+    assert after >= t0 + 1000 - 20
+    assert last >= t0 + 500     # positions kept streaming while the command was in flight
