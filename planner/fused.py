@@ -65,7 +65,8 @@ class FusedParams:
     `prune_turn_deg`: kinks sharper than this left after fitting are cut where the chord keeps
     the clearance. `fallback`:
     whether to detour with A* round obstacles the APF cannot pass. `raster_margin_cells`:
-    extra radius when rasterising circles for that detour. `off_path_cells`: a robot farther than this from its global path replans.
+    extra radius when rasterising circles for that detour. `off_path_cells`: a robot farther
+    than this from its global path replans.
     `global_algorithm`: the grid search `plan` runs for the global path. Default
     "weighted-contour-astar" (A* on length * (1 + w * contour height / 10), the principled form
     of the paper's contour preference): over 200 seeded random 20x20 maps with 20 obstacles it
@@ -127,7 +128,8 @@ class Route:
     `global_points` (M, 2) the global path it was built on; `stamp_s` the `now_s` passed to
     `update`; `replanned_global` whether the global path was recomputed this cycle; `reason`:
     "initial", "goal-changed", "map-changed", "blocked", "off-path", "reused", "at-goal"
-    (found), or "unreachable", "blocked", "goal-blocked", "start-blocked" (not found).
+    (found), or "unreachable", "blocked", "goal-blocked", "start-blocked", and "stopped" or
+    "max_expansions" when the global search was cut short by its budget (not found).
     """
 
     found: bool
@@ -185,7 +187,8 @@ def _open_around(occ: np.ndarray, raw: np.ndarray, cell, radius: float) -> None:
     occ[j0:j1 + 1, i0:i1 + 1] &= ~(near & ~raw[j0:j1 + 1, i0:i1 + 1])
 
 
-def _search(occ: np.ndarray, start, goal, algorithm: str, contour: float):
+def _search(occ: np.ndarray, start, goal, algorithm: str, contour: float, should_stop=None,
+            max_expansions=None):
     """Grid search on a bare occupancy array; returns the PlanResult."""
     from planner.api import plan
     from planner.improved_astar import ImprovedAStarParams, WeightedContourParams
@@ -193,7 +196,8 @@ def _search(occ: np.ndarray, start, goal, algorithm: str, contour: float):
     params = {"improved-astar": lambda: ImprovedAStarParams(influence_radius=contour),
               "weighted-contour-astar": lambda: WeightedContourParams(influence_radius=contour),
               }.get(algorithm, lambda: None)()
-    return plan(GridMap(occ), start, goal, algorithm, params=params)
+    return plan(GridMap(occ), start, goal, algorithm, params=params, should_stop=should_stop,
+                max_expansions=max_expansions)
 
 
 def _breaks(labels: np.ndarray, turning: np.ndarray) -> list[int]:
@@ -238,6 +242,9 @@ class FusedPlanner:
         self._prog = 0
         self._pending = "initial"
         self._grid_checked = False     # has the rest of the path been checked on this grid?
+        #: budgets of the global search (as in `plan`): polled to cancel, closed-node cap
+        self.should_stop = None
+        self.max_expansions: int | None = None
 
     # --- inputs -------------------------------------------------------------------------
     @property
@@ -287,8 +294,9 @@ class FusedPlanner:
         occ = self._inflated_grid().copy()
         _open_around(occ, raw, start_cell, self._clearance_cells())
         _open_around(occ, raw, goal_cell, self._clearance_cells())
-        res = _search(occ, start_cell, goal_cell, p.global_algorithm, p.contour_influence_cells)
-        return res if res.found else None
+        res = _search(occ, start_cell, goal_cell, p.global_algorithm, p.contour_influence_cells,
+                      self.should_stop, self.max_expansions)
+        return res
 
     def _blocked(self) -> bool:
         """True when the current grid blocks the rest of the global path."""
@@ -362,10 +370,12 @@ class FusedPlanner:
                 return fail("start-blocked", why="no free cell near the pose")
             res = self._plan_global(start_cell, grid.cell_of(*self._goal))
             replanned = True
-            if res is None:
+            if not res.found:
                 self._global = None
                 self._pending = "initial"
-                return fail("unreachable", replanned=True)
+                why = res.info.get("reason", "no path")
+                # a search cut short by its budget says so; only a finished one proves it
+                return fail("unreachable" if why == "no path" else why, replanned=True)
             self._global = np.asarray(res.path, dtype=float)
             if float(np.hypot(*(self._global[-1] - goal))) > 1e-9:
                 # the search ends on the goal's cell centre; the route ends on the goal itself
@@ -497,6 +507,8 @@ def solve_fused(grid: GridMap, start, goal, *, obstacles=(), seed=None, should_s
         return PlanResult(True, np.array([start], dtype=float), 0.0, 0, 0, 0.0, "fused",
                           {"reason": "start-is-goal"})
     planner = FusedPlanner(grid, goal, replace(p, local_window_points=None))
+    planner.should_stop = should_stop
+    planner.max_expansions = max_expansions
     route = planner.update((float(start[0]), float(start[1]), 0.0), obstacles, 0.0)
     info = dict(route.info, reason=route.reason,
                 global_length=path_length(route.global_points))

@@ -27,9 +27,9 @@ midpoint would come within `safety_margin_cells` of an obstacle edge, measured f
 edge, is turned by multiples of `escape_step_deg` towards the force until it is free; no free
 direction ends the run as "boxed-in"; a robot that starts in contact may take any step that
 gains clearance, and within R of a last point that is itself closer than the margin, the
-robot may come as close as that point is); each repulsion has a tangential share `swirl` on the side of the attraction,
-so the robot slides round an obstacle on its way instead of stalling in the local minimum in
-front of it (with `swirl=0`, the paper's radial eq. 6, 30-90 % of runs among 20 random
+robot may come as close as that point is); each repulsion has a tangential share `swirl` on
+the side of the attraction, so the robot slides round an obstacle on its way instead of
+stalling in the local minimum in front of it (with `swirl=0`, the paper's radial eq. 6, 30-90 % of runs among 20 random
 obstacles stall; with 1, about 10 %); interval points inside a dynamic obstacle's reach are
 skipped (they cannot be reached, only passed); the grid's blocked cells repel only within
 `static_influence_cells` (the global path already keeps away from them, so the local planner
@@ -440,8 +440,9 @@ def improved_apf_follow(grid: GridMap, global_path, obstacles=(),
     `start` (default: the path's first point) is where the robot is; `end_is_goal` says the
     last point is the goal, reached within `goal_tolerance_cells` (otherwise, a window that
     ends mid-route, within `reach_tolerance_cells`). The range judgment applies at the last
-    point either way: a window's end beside a wall is as unreachable as a goal beside one. `waypoints` and
-    `turning` may pass precomputed interval points (then `global_path` is ignored).
+    point either way: a window's end beside a wall is as unreachable as a goal beside one.
+    `waypoints` and `turning` may pass precomputed interval points (then `global_path` is
+    ignored).
     """
     p = params or ImprovedAPFParams()
     if waypoints is None:

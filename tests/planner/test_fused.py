@@ -308,3 +308,10 @@ def test_companion_scale_robot_among_movers():
         outcomes.append(outcome)
     # seed 4's only way is a 4-cell gap, narrower than the robot: unreachable, said at once
     assert outcomes == ["at-goal", "at-goal", "unreachable", "at-goal", "at-goal"]
+
+
+def test_budgets_reach_the_global_search():
+    g = GridMap(np.zeros((50, 50), dtype=bool))
+    r = plan(g, (0, 0), (49, 49), "fused", max_expansions=5)
+    assert not r.found and r.info["reason"] == "max_expansions"
+    assert plan(g, (0, 0), (49, 49), "fused").found
