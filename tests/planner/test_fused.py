@@ -315,3 +315,37 @@ def test_budgets_reach_the_global_search():
     r = plan(g, (0, 0), (49, 49), "fused", max_expansions=5)
     assert not r.found and r.info["reason"] == "max_expansions"
     assert plan(g, (0, 0), (49, 49), "fused").found
+
+
+def test_a_cycle_does_no_grid_wide_work_unless_the_map_changed(monkeypatch):
+    import planner.fused as fused
+
+    calls = {"inflate": 0, "global": 0}
+    real_inflate, real_search = fused.inflate, fused._search
+
+    def counting_inflate(*a, **k):
+        calls["inflate"] += 1
+        return real_inflate(*a, **k)
+
+    def counting_search(occ, start, goal, algorithm, *a, **k):
+        if occ.shape == (120, 120):          # the whole map, not a detour's box
+            calls["global"] += 1
+        return real_search(occ, start, goal, algorithm, *a, **k)
+
+    monkeypatch.setattr(fused, "inflate", counting_inflate)
+    monkeypatch.setattr(fused, "_search", counting_search)
+    occ = np.zeros((120, 120), dtype=bool)
+    occ[20:100, 60] = True
+    grid = GridMap(occ)
+    planner = FusedPlanner(grid, (110, 60))
+    movers = random_obstacles(grid, 20, seed=3, speed=1.0, keep_away=[(5, 60), (110, 60)])
+    pose = (5.0, 60.0)
+    for k in range(40):
+        route = planner.update((*pose, 0.0), movers, 0.1 * k)
+        assert route.found
+        pose = tuple(route.points[min(2, len(route.points) - 1)])
+        movers = [o.at(0.1) for o in movers]
+    assert calls == {"inflate": 1, "global": 1}
+    planner.set_grid(grid.with_occupied(occ))          # same content: nothing to redo
+    planner.update((*pose, 0.0), movers, 5.0)
+    assert calls == {"inflate": 1, "global": 1}
