@@ -257,6 +257,9 @@ class MissionServer:
     def poll(self) -> None:
         """Re-send a request that went unanswered; give up after REQUEST_RETRIES (wall time)."""
         up = self.upload
+        if up is not None and hasattr(up.link, "connected") and not up.link.connected():
+            self.upload = None     # the uploader hung up: free the protocol for the next client
+            return
         if up is None or self.wall() - up.sent_wall < REQUEST_TIMEOUT_S:
             return
         if up.retries >= REQUEST_RETRIES:

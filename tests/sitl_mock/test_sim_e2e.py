@@ -144,6 +144,15 @@ def test_legacy_upload_and_requests_go_to_the_sender_only(start_sim, tmp_path):
     b.mav.mission_count_send(sim.sysid, 1, 2, m.MAV_MISSION_TYPE_MISSION)
     ack = wait_for(b, lambda x: True, 5, "DENIED for b", types="MISSION_ACK")
     assert ack.type == m.MAV_MISSION_DENIED
+    # a hangs up mid-upload: the protocol is free again for b
+    sim.conns.remove(a)
+    a.close()
+    deadline = time.monotonic() + 10
+    req = None
+    while req is None and time.monotonic() < deadline:
+        b.mav.mission_count_send(sim.sysid, 1, 2, m.MAV_MISSION_TYPE_MISSION)
+        req = b.recv_match(type="MISSION_REQUEST_INT", blocking=True, timeout=1.0)
+    assert req is not None and (req.target_system, req.target_component) == (201, 192)
 
 
 def _free_port() -> int:
@@ -295,7 +304,7 @@ def _expected_sector_cm(world, x, y, yaw_rad, sector):
 
 
 def test_obstacle_distance_agrees_with_the_world_within_one_cell(start_sim):
-    sim = start_sim("--world", "paper-fig14")
+    sim = start_sim("--world", "paper-fig14", "--speedup", "4")
     c = sim.connect()
     world = load_world("paper-fig14")
     home = world.home

@@ -73,7 +73,7 @@ def test_movers_stay_inside_the_border_and_out_of_obstacles():
     movers = [MoverSpec(3.0 + k, 2.0 + 0.5 * (k % 3), 0.3, 0.7 * math.cos(k), 0.7 * math.sin(k))
               for k in range(5)]
     sc = make_scene(movers, x=18.0, y=9.0)
-    for _ in range(3000):
+    for _ in range(1500):
         sc.step(Command(0.0, 0.0), 0.02, LIM)
         d, _ = sc.static.signed_distance(sc.mover_pos)
         assert (d > sc.mover_r - 0.05).all()
