@@ -143,18 +143,19 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
 
     use_grid = grid is not None
 
-    def clearance(q) -> np.ndarray:
-        # to the grid and to the circles apart: a path near a wall may not trade the wall's
-        # slack for a mover's
-        return segment_clearances(occ, use_grid, q, obstacles, spacing,
-                                  CLEARANCE_SEARCH_CELLS).min(axis=0)
-
     per_seg = (segment_clearances(occ, use_grid, p, obstacles, spacing, CLEARANCE_SEARCH_CELLS)
                if check else None)
     # the unfitted path's clearance (one number); each component of a fitted segment keeps it,
     # and, with `required_clearance`, min(required, the segment's own unfitted component)
     floor = float(per_seg.min()) if check else math.inf
     need = -math.inf if required_clearance is None else float(required_clearance)
+    # no test below compares clearances above max(floor, need): search the grid no farther
+    reach = min(CLEARANCE_SEARCH_CELLS, max(floor, need) + 0.5) if check else 0.0
+
+    def clearance(q) -> np.ndarray:
+        # to the grid and to the circles apart: a path near a wall may not trade the wall's
+        # slack for a mover's
+        return segment_clearances(occ, use_grid, q, obstacles, spacing, reach).min(axis=0)
     out = p.copy()
     counts = [0, 0]
 

@@ -83,6 +83,13 @@ def obstacle_array(items: Iterable | None) -> np.ndarray:
         if arr.shape[1] == 3:
             arr = np.hstack([arr, np.zeros((len(arr), 2))])
         return np.ascontiguousarray(arr)
+    if isinstance(items, (list, tuple)) and items and all(
+            isinstance(i, (list, tuple)) and len(i) in (3, 5) for i in items) and len(
+            {len(i) for i in items}) == 1:
+        try:
+            return obstacle_array(np.array(items, dtype=np.float64))
+        except (TypeError, ValueError):
+            pass  # fall through to the item-by-item parser and its message
     obs = parse_obstacles(items)
     if not obs:
         return np.zeros((0, 5), dtype=np.float64)
