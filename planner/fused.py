@@ -66,7 +66,9 @@ class FusedParams:
     the clearance. `fallback`:
     whether to detour with A* round obstacles the APF cannot pass. `raster_margin_cells`:
     extra radius when rasterising circles for that detour. `off_path_cells`: a robot farther
-    than this from its global path replans.
+    than this from its global path replans. `predict_s`, `predict_steps`: `update` also avoids
+    each moving obstacle at `predict_steps` points of its next `predict_s` seconds (velocity in
+    cells/s; 0 = positions as given).
     `global_algorithm`: the grid search `plan` runs for the global path. Default
     "weighted-contour-astar" (A* on length * (1 + w * contour height / 10), the principled form
     of the paper's contour preference): over 200 seeded random 20x20 maps with 20 obstacles it
@@ -89,11 +91,14 @@ class FusedParams:
     fallback: bool = True
     raster_margin_cells: float = 0.1
     off_path_cells: float = 4.0
+    predict_s: float = 0.0
+    predict_steps: int = 2
     global_algorithm: str = "weighted-contour-astar"
     apf: ImprovedAPFParams = field(default_factory=ImprovedAPFParams)
 
     def __post_init__(self) -> None:
-        for name in ("robot_radius_cells", "inflation_cells", "raster_margin_cells"):
+        for name in ("robot_radius_cells", "inflation_cells", "raster_margin_cells",
+                     "predict_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"FusedParams.{name} must be a finite number >= 0, got {v!r}")
@@ -101,6 +106,9 @@ class FusedParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"FusedParams.{name} must be a positive number, got {v!r}")
+        if not (isinstance(self.predict_steps, int) and self.predict_steps >= 1):
+            raise ValueError(f"FusedParams.predict_steps must be an integer >= 1, got "
+                             f"{self.predict_steps!r}")
         if not (isinstance(self.iteration_k, int) and self.iteration_k > 0):
             raise ValueError(f"FusedParams.iteration_k must be a positive integer, got "
                              f"{self.iteration_k!r}")
@@ -198,6 +206,20 @@ def _search(occ: np.ndarray, start, goal, algorithm: str, contour: float, should
               }.get(algorithm, lambda: None)()
     return plan(GridMap(occ), start, goal, algorithm, params=params, should_stop=should_stop,
                 max_expansions=max_expansions)
+
+
+def predicted(obs: np.ndarray, horizon_s: float, steps: int) -> np.ndarray:
+    """The circles `obs` ([x, y, r, vx, vy] rows) plus, for each moving one, copies where its
+    velocity takes it at horizon_s * k / steps, k = 1..steps (so the local planner keeps
+    clear of where a mover is going, not only of where it is)."""
+    if horizon_s <= 0 or steps <= 0 or len(obs) == 0:
+        return obs
+    moving = obs[np.hypot(obs[:, 3], obs[:, 4]) > 0]
+    if len(moving) == 0:
+        return obs
+    extra = [moving + np.c_[moving[:, 3:5] * (horizon_s * k / steps), np.zeros((len(moving), 3))]
+             for k in range(1, steps + 1)]
+    return np.ascontiguousarray(np.vstack([obs, *extra]))
 
 
 def _breaks(labels: np.ndarray, turning: np.ndarray) -> list[int]:
@@ -338,7 +360,7 @@ class FusedPlanner:
         `obstacles` (DynamicObstacle or (x, y, r[, vx, vy]) in cells) seen at `now_s`."""
         p = self.params
         pos = np.array([float(pose[0]), float(pose[1])])
-        obs = obstacle_array(obstacles)
+        obs = predicted(obstacle_array(obstacles), p.predict_s, p.predict_steps)
         grid = self._grid
         empty = np.zeros((0, 2))
         glob_pts = self._global if self._global is not None else empty

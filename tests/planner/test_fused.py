@@ -349,3 +349,23 @@ def test_a_cycle_does_no_grid_wide_work_unless_the_map_changed(monkeypatch):
     planner.set_grid(grid.with_occupied(occ))          # same content: nothing to redo
     planner.update((*pose, 0.0), movers, 5.0)
     assert calls == {"inflate": 1, "global": 1}
+
+
+def test_prediction_keeps_clear_of_where_a_mover_is_going():
+    from planner.fused import predicted
+
+    obs = np.array([[5.0, 5.0, 0.5, 2.0, 0.0], [1.0, 1.0, 0.3, 0.0, 0.0]])
+    p = predicted(obs, 1.0, 2)
+    # the standing one is not copied; the moving one appears at +1 and +2 cells along x
+    assert p[:, :3].tolist() == [[5, 5, 0.5], [1, 1, 0.3], [6, 5, 0.5], [7, 5, 0.5]]
+    assert predicted(obs, 0.0, 2) is obs
+    # a mover heading across the route: with prediction the route keeps clear of its path
+    g = GridMap(np.zeros((15, 21), dtype=bool))
+    mover = (10.0, 3.0, 0.5, 0.0, 2.0)            # crosses y = 7 in 2 s
+    planner = FusedPlanner(g, (20, 7), FusedParams(predict_s=2.0, predict_steps=4))
+    route = planner.update((0.0, 7.0, 0.0), [mover], 0.0)
+    assert route.found
+    ahead = [(10.0, 3.0 + 2.0 * t, 0.5) for t in (0.5, 1.0, 1.5, 2.0)]
+    assert min_clearance(route.points[:route.info["local_points"]], None, ahead) >= ROBOT_R - 1e-9
+    with pytest.raises(ValueError):
+        FusedParams(predict_s=-1)
