@@ -9,6 +9,7 @@ the rover (a parked rover is never hit); `mover_contacts` counts every rover-mov
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from sitl_mock.physics import Command, RoverLimits, RoverState, step
 from sitl_mock.world import MoverSpec, StaticWorld
 
+log = logging.getLogger(__name__)
 MOVING_MPS = 0.05
 MAX_PENETRATION_M = 0.1   # a rover driving into a wall stops this deep in it
 NEAR_M = 0.5              # below this clearance the exact distance replaces the sampled field
@@ -146,11 +148,18 @@ class Scene:
         if static_hit and moving and not self._static_counted:
             self.collisions += 1
             self._static_counted = True
+            log.warning("collision %d: static obstacle or border at (%.2f, %.2f), clearance %.2f m",
+                        self.collisions, self.rover.x_m, self.rover.y_m, static_clear)
         if not static_hit:
             self._static_counted = False
         if len(mover_hit):
             new = mover_hit & ~self._mover_counted & moving
-            self.collisions += int(np.count_nonzero(new))
+            for k in np.nonzero(new)[0]:
+                self.collisions += 1
+                log.warning("collision %d: mover %d at (%.2f, %.2f), rover at (%.2f, %.2f) "
+                            "moving %.2f m/s", self.collisions, k, self.mover_pos[k, 0],
+                            self.mover_pos[k, 1], self.rover.x_m, self.rover.y_m,
+                            self.rover.speed_mps)
             self._mover_counted = (self._mover_counted | new) & mover_hit
         if moving:
             clear = min(static_clear, mover_clear.min(initial=math.inf))
