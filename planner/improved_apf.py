@@ -12,7 +12,7 @@ The improved APF follows a global path instead of heading straight for the goal:
 * **Temporary start S and end S+2** (Fig. 7): the robot is attracted to interval point S+2;
   when it reaches (within `reach_tolerance_cells`) or passes S+1 (passing = being beyond S+1
   along the direction S -> S+1, or ahead of it along S+1 -> S+2, within 2R of it), S
-  advances. Near the end, the end is the goal.
+  advances. Once S+2 is past the last point, the temporary end is the last point.
 * **Range judgment** (eq. 9-10): within R of the goal, when the repulsion outweighs the
   attraction, both are inverted: attraction (1/2 K_att d^2)^-1 towards the goal, and each
   obstacle's repulsion (K_rep (1/d - 1/P0)/d^2)^-1. Eq. 10 diverges at the edge of the
@@ -29,8 +29,10 @@ direction ends the run as "boxed-in"; a robot that starts in contact may take an
 gains clearance, and within R of a last point that is itself closer than the margin, the
 robot may come as close as that point is); each repulsion has a tangential share `swirl` on
 the side of the attraction, so the robot slides round an obstacle on its way instead of
-stalling in the local minimum in front of it (with `swirl=0`, the paper's radial eq. 6, 30-90 % of runs among 20 random
-obstacles stall; with 1, about 10 %); interval points inside a dynamic obstacle's reach are
+stalling in the local minimum in front of it (measured along the paper map's global path
+among 20 random obstacles, 100 seeds: with `swirl=0`, the paper's radial eq. 6, 68-91 % of
+runs stall; with 1, 10-28 %); the default gains are weaker than the traditional APF's
+(K_rep = 1, P0 = 1 cell; same measurement: 11 % stall against 28 % with K_rep = 5, P0 = 2); interval points inside a dynamic obstacle's reach are
 skipped (they cannot be reached, only passed); the grid's blocked cells repel only within
 `static_influence_cells` (the global path already keeps away from them, so the local planner
 reacts mostly to the dynamic obstacles, which repel within `influence_cells`); the map border
