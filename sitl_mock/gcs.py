@@ -294,6 +294,12 @@ class Gcs:
         self._command(link, msg, msg.command, p, msg.frame)
 
     def _command(self, link, msg, command: int, p: list, int_frame: int | None) -> None:
+        try:
+            self._command_checked(link, msg, command, p, int_frame)
+        except (ValueError, OverflowError, IndexError):   # NaN / out-of-range parameters
+            self._ack(link, msg, command, mavlink.MAV_RESULT_DENIED)
+
+    def _command_checked(self, link, msg, command: int, p: list, int_frame: int | None) -> None:
         sim = self.sim
         ap_ = sim.autopilot
         rover = sim.scene.rover

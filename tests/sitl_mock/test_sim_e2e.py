@@ -457,6 +457,7 @@ def test_corrupt_and_unknown_frames_are_counted_not_fatal(start_sim):
     # as in any MAVLink parser; the padding lets the parser resynchronise
     c.port.send(b"\xfd\x09garbage\xfe\x00\x00" + b"\x00" * 300 + bytes(bad_crc) + bytes(unknown))
     assert command(c, 31997) == m.MAV_RESULT_UNSUPPORTED   # still answering
+    assert command(c, m.MAV_CMD_DO_SET_MODE, 1, float("nan")) == m.MAV_RESULT_DENIED
     st = wait_for(c, lambda x: x.errors_comm >= 2, 10, "errors_comm counted", types="SYS_STATUS")
     assert st.errors_comm >= 2
     # what a ground station asks for at connect time
