@@ -33,10 +33,10 @@ stalling in the local minimum in front of it (measured along the paper map's glo
 among 20 random obstacles, 100 seeds: with `swirl=0`, the paper's radial eq. 6, 68-91 % of
 runs stall; with 1, 10-28 %); the default gains are weaker than the traditional APF's
 (K_rep = 1, P0 = 1 cell; same measurement: 11 % stall against 28 % with K_rep = 5, P0 = 2);
-interval points inside a dynamic obstacle's reach are skipped (they cannot be reached, only passed); the grid's blocked cells repel only within
-`static_influence_cells` (the global path already keeps away from them, so the local planner
-reacts mostly to the dynamic obstacles, which repel within `influence_cells`); the map border
-does not repel but is never crossed. A run that exhausts its budget L is `found=False`.
+interval points inside a dynamic obstacle's reach are skipped (they cannot be reached, only
+passed); the grid's blocked cells repel only within `static_influence_cells` (the global path
+already keeps away from them, so the local planner reacts mostly to the dynamic obstacles,
+which repel within `influence_cells`); the map border does not repel but is never crossed. A run that exhausts its budget L is `found=False`.
 """
 
 from __future__ import annotations
