@@ -36,7 +36,8 @@ runs stall; with 1, 10-28 %); the default gains are weaker than the traditional 
 interval points inside a dynamic obstacle's reach are skipped (they cannot be reached, only
 passed); the grid's blocked cells repel only within `static_influence_cells` (the global path
 already keeps away from them, so the local planner reacts mostly to the dynamic obstacles,
-which repel within `influence_cells`); the map border does not repel but is never crossed. A run that exhausts its budget L is `found=False`.
+which repel within `influence_cells`); the map border does not repel but is never crossed.
+A run that exhausts its budget L is `found=False`.
 """
 
 from __future__ import annotations
