@@ -541,3 +541,30 @@ def test_latency_is_one_way_sim_time_in_each_direction(start_sim):
     # >= t0 + 1 s; everything after it too (one tick of slack)
     assert after >= t0 + 1000 - 20
     assert last >= t0 + 500     # positions kept streaming while the command was in flight
+
+
+def test_upload_in_auto_goes_on_from_the_current_index_clamped(start_sim):
+    sim = start_sim("--world", "open-field", "--speedup", "8")
+    c = sim.connect()
+    home = load_world("open-field").home
+    upload_mission(c, [(4.0, 2.0), (6.0, 2.0), (8.0, 2.0), (10.0, 2.0)], home)
+    command(c, m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    set_mode(c, AUTO)
+    wait_for(c, lambda x: x.seq == 2, 20, "waypoint 2 reached", types="MISSION_ITEM_REACHED")
+    # current is 3 now; the new mission has items 1..2 only: the rover goes on with item 2
+    new = [(6.0, 8.0), (9.0, 9.0)]
+    assert upload_mission(c, new, home) == m.MAV_MISSION_ACCEPTED
+    cur = wait_for(c, lambda x: x.total == 2, 5, "MISSION_CURRENT of the new mission",
+                   types="MISSION_CURRENT")
+    assert cur.seq == 2 and cur.mission_state == m.MISSION_STATE_ACTIVE
+    hb = wait_for(c, lambda x: True, 5, "HEARTBEAT", types="HEARTBEAT")
+    assert hb.custom_mode == AUTO
+    reached = wait_for(c, lambda x: True, 20, "new item 2 reached", types="MISSION_ITEM_REACHED")
+    assert reached.seq == 2
+    gp = wait_for(c, lambda x: x.vx == 0 and x.vy == 0, 10, "at rest", types="GLOBAL_POSITION_INT")
+    assert dist(enu_of(gp, home), new[1]) < 0.35
+    # MISSION_SET_CURRENT then AUTO again flies item 1 of the new mission
+    c.mav.mission_set_current_send(sim.sysid, 1, 1)
+    wait_for(c, lambda x: x.seq == 1, 5, "current = 1", types="MISSION_CURRENT")
+    set_mode(c, AUTO)
+    assert wait_for(c, lambda x: True, 20, "item 1", types="MISSION_ITEM_REACHED").seq == 1
