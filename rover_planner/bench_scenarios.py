@@ -169,6 +169,8 @@ def run(args) -> int:
                       _f(r.get("missions_uploaded"), "d"), _f(r.get("replans"), "d"),
                       _f(r.get("wall_time_s"), ".1f"), "ok" if r["ok"] else "FAIL"])
     out = Console()
+    if not out.is_terminal:
+        out = Console(width=180)     # a piped table keeps its columns instead of wrapping at 80
     benchutil.print_table(
         f"bench scenarios at x{speedup:g} (sim + companion processes; {benchutil.cpu_model()})",
         ["scenario", "kind", "route exists", "outcome", "collisions", "min clear m",

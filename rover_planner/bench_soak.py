@@ -151,8 +151,8 @@ def run(args) -> int:
         f"bench soak: {WORLD} at x{speedup:g}, {minutes:g} min ({benchutil.cpu_model()})",
         ["figure", "value"],
         [[k_, v] for k_, v in row.items() if k_ not in ("name", "rss_samples_mb")],
-        console=Console())
-    Console().print(f"soak {'passed' if ok else 'FAILED'}", highlight=False)
+        console=Console(width=120))
+    Console(width=120).print(f"soak {'passed' if ok else 'FAILED'}", highlight=False)
     if args.json:
         benchutil.write_json(args.json, benchutil.bench_object([row]))
     return 0 if ok else 1
