@@ -9,7 +9,8 @@
   `FusedPlanner`'s first update) from the same poses, so `ratio_to_peer` is what reusing the
   global path saves. The first (planning) cycle is reported as its own row.
 
-Every call is warmed up once first (numba compiles on first use, then caches).
+Every call is warmed up once first (numba compiles on first use, then caches). Wall times
+are the figures; `cpu_*` (process time) beside them show what a loaded machine adds.
 """
 
 from __future__ import annotations
@@ -87,11 +88,13 @@ def bench_small(runs: int) -> list[dict]:
             for k in range(runs)]
     plan(sc.grid, sc.start, sc.goal, "fused", obstacles=sets[0])
     plan(sc.grid, sc.start, sc.goal, "improved-astar")
-    times, peer, found = [], [], 0
+    times, cpu, peer, found = [], [], [], 0
     for obs in sets:
+        c0 = time.process_time()
         t0 = time.perf_counter()
         r = plan(sc.grid, sc.start, sc.goal, "fused", obstacles=obs)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         found += r.found
         t0 = time.perf_counter()
         plan(sc.grid, sc.start, sc.goal, "improved-astar")
@@ -99,8 +102,8 @@ def bench_small(runs: int) -> list[dict]:
     med = benchutil.median(times)
     return [{
         "name": "fused 20x20 paper-fig9, 20 dynamic obstacles",
-        "median_s": med, "p95_s": _pct(times, 95), "runs": runs,
-        "found_fraction": found / runs,
+        "median_s": med, "p95_s": _pct(times, 95), "cpu_median_s": benchutil.median(cpu),
+        "runs": runs, "found_fraction": found / runs,
         "peer": "improved-astar (global path only)", "peer_median_s": benchutil.median(peer),
         "ratio_to_peer": med / benchutil.median(peer),
         "target_median_s": TARGET_FUSED_20_MEDIAN_S,
@@ -130,16 +133,18 @@ def bench_big(cycles: int, size: int = 800, seed: int = 3) -> list[dict]:
     t0 = time.perf_counter()
     route = planner.update((*pose, 0.0), movers, 0.0)
     first_s = time.perf_counter() - t0
-    times, replans, not_found = [], 0, 0
+    times, cpu, replans, not_found = [], [], 0, 0
     poses = []
     for k in range(1, cycles + 1):
         if route.found and len(route.points) > 1:
             pose = _advance(route.points, speed * dt_s)
         movers = _move(movers, grid, dt_s)
         poses.append((pose, list(movers)))
+        c0 = time.process_time()
         t0 = time.perf_counter()
         route = planner.update((*pose, 0.0), movers, k * dt_s)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         replans += route.replanned_global
         not_found += not route.found
     fresh = []
@@ -152,6 +157,7 @@ def bench_big(cycles: int, size: int = 800, seed: int = 3) -> list[dict]:
     return [
         {"name": f"FusedPlanner.update {size}x{size}, 20 moving obstacles",
          "median_s": med, "p95_s": _pct(times, 95), "p99_s": p99, "max_s": float(max(times)),
+         "cpu_median_s": benchutil.median(cpu), "cpu_p99_s": _pct(cpu, 99),
          "runs": cycles, "global_replans": int(replans), "cycles_without_route": int(not_found),
          "peer": "fresh plan per cycle (new FusedPlanner)",
          "peer_median_s": benchutil.median(fresh), "ratio_to_peer": med / benchutil.median(fresh),
