@@ -9,7 +9,7 @@ Two faces:
   or the current grid blocks what is left of it; each cycle only runs the improved APF over a
   window of the next interval points and fits that, so a cycle touches a few hundred cells,
   never the whole grid (the grid-wide work, inflation and the contour map, happens only when
-  the global path is recomputed).
+  the global path is recomputed or after the map has changed).
 
 Where the paper is silent we chose:
 
@@ -26,8 +26,13 @@ Where the paper is silent we chose:
   the window's box (the whole map for `solve_fused`), and the APF follows that; if the APF
   still fails, that A* path is used as it is when it keeps the robot radius clear; otherwise
   there is no route this cycle (`found=False`, reason "blocked");
+* a window never ends on an interval point an obstacle sits on (it is stretched to the next
+  free one; an obstacle on the goal gives "goal-blocked");
 * the fitted segments are those between the turning points of the global path, as the APF
-  crossed them; fitting never reduces the clearance of the unfitted route.
+  crossed them, merged where closer than `fit_merge_cells` (a grid staircase is one bend);
+  fitting never reduces the clearance of the unfitted route, nor takes a segment within the
+  robot radius of anything it kept clear of; sharp kinks the fit could not remove are cut
+  where the chord keeps the same clearances.
 """
 
 from __future__ import annotations
