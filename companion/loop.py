@@ -46,6 +46,7 @@ from companion.control import AUTO, HOLD, Control
 from companion.geodesy import Home, enu_to_geodetic, geodetic_to_enu
 from companion.link import CommandFailed, Link, LinkError
 from companion.mission import MissionClient, MissionError, items_to_enu, waypoint_items
+from companion.mission_files import mission_crc32
 from companion.telemetry import Telemetry
 from companion.world_model import WorldModel
 from planner.errors import PlanningError
@@ -134,6 +135,11 @@ class Companion:
                          "stale_routes": 0, "blocked_routes": 0, "no_route_cycles": 0,
                          "holds": 0, "resyncs": 0, "scans": 0, "scans_without_pose": 0,
                          "scans_unstamped": 0}
+        # hooks of --log-file, --record and --save-missions: on_event(kind, fields) per event,
+        # on_cycle() after each cycle; `last_items` is the mission last uploaded (MAVLink items)
+        self.on_event: list = []
+        self.on_cycle: list = []
+        self.last_items = None
         link.on("OBSTACLE_DISTANCE", self._on_scan)
         if bus is not None:
             try:
@@ -265,6 +271,11 @@ class Companion:
 
     # --- outputs --------------------------------------------------------------------------
     def _event(self, kind: str, **fields) -> None:
+        for hook in self.on_event:
+            try:
+                hook(kind, fields)
+            except Exception:  # a log or record failing must never stop the rover
+                log.exception("event hook failed")
         if self.bus is None:
             return
         try:
@@ -381,6 +392,11 @@ class Companion:
                 self.counters["cycle_overruns"] += 1
                 next_tick = now  # skip missed ticks, never burst
             self._publish()
+            for hook in self.on_cycle:
+                try:
+                    hook()
+                except Exception:
+                    log.exception("cycle hook failed")
 
     def cycle(self) -> int | None:
         """One replanning cycle; returns an exit code when the run is over."""
@@ -539,6 +555,7 @@ class Companion:
                  1000 * (time.perf_counter() - t0))
         log.debug("waypoints %s", np.round(wps, 2).tolist())
         self.counters["uploads"] += 1
+        self.last_items = items
         self.uploaded_m = np.asarray(items_to_enu(items, self.home))
         self.uploaded_to_goal = to_goal
         self._last_upload_s = self.link.clock.now_s()
@@ -549,7 +566,8 @@ class Companion:
             log.warning("set current item: %s", exc)
         self.telemetry.mission_current = 1
         self._publish_path(wps)
-        self._event("mission_uploaded", items=len(items), reason=reason)
+        self._event("mission_uploaded", items=len(items), reason=reason,
+                    crc32=f"{mission_crc32(items):08x}")
         self._resume()
         self._ensure_moving()
 
