@@ -55,6 +55,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink 2 signing key (64 hex digits); unsigned frames are then rejected")
     parser.add_argument("--log-level", dest="log_level_sub", default=None,
                         choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="logging level")
+    parser.add_argument("--check", action="store_true",
+                        help="report what the autopilot provides and exit: 0 when everything the "
+                             "companion needs is there, 1 otherwise (names what is missing)")
+    parser.add_argument("--check-listen-s", type=float, default=None, metavar="S",
+                        help="--check: wall seconds spent counting streams (default 3)")
+    parser.add_argument("--log-file", metavar="PATH",
+                        help="rotating log file: one line per event, plus warnings")
+    parser.add_argument("--record", metavar="FILE",
+                        help="JSON-lines flight record (pose, route, obstacles at 1 Hz)")
+    parser.add_argument("--save-missions", metavar="DIR",
+                        help="save every uploaded mission as a QGC WPL 110 file in DIR")
 
 
 def _open_bus(args, sysid: int):
@@ -76,6 +87,69 @@ def _open_bus(args, sysid: int):
 
 class _Stop(Exception):
     pass
+
+
+def _check(args, cfg, key) -> int:
+    """`--check`: print the health report; 0 when all the companion needs is there, else 1."""
+    from companion.health import DEFAULT_LISTEN_S, run_check
+
+    listen_s = DEFAULT_LISTEN_S if args.check_listen_s is None else args.check_listen_s
+    if not (math.isfinite(listen_s) and 0.5 <= listen_s <= 600):
+        from rover_planner.cli import CliError
+
+        raise CliError(f"--check-listen-s must be within [0.5, 600], got {listen_s:g}")
+    rep = run_check(args.mavlink, cfg, signing_key=key, listen_s=listen_s)
+    sys.stdout.write("\n".join(rep.lines()) + "\n")
+    sys.stdout.flush()
+    return 0 if rep.ok else 1
+
+
+def _open_outputs(args):
+    """(log handler, MissionSaver, FlightRecorder) for --log-file, --save-missions, --record
+    (None where not asked); a path that cannot be written is bad input (CliError)."""
+    from rover_planner.cli import CliError
+
+    handler = saver = recorder = None
+    flag = ""
+    try:
+        if args.log_file:
+            from companion.logfile import setup_log_file
+
+            flag = f"--log-file {args.log_file}"
+            handler = setup_log_file(args.log_file)
+        if args.save_missions:
+            from pathlib import Path
+
+            from companion.mission_files import MissionSaver
+
+            flag = f"--save-missions {args.save_missions}"
+            Path(args.save_missions).mkdir(parents=True, exist_ok=True)
+            saver = MissionSaver(args.save_missions)
+        if args.record:
+            from companion.record import FlightRecorder
+
+            flag = f"--record {args.record}"
+            recorder = FlightRecorder(args.record)
+    except OSError as exc:
+        raise CliError(f"{flag}: {exc.strerror or exc}") from None
+    return handler, saver, recorder
+
+
+def _attach_outputs(comp, saver, recorder) -> None:
+    """Hook the event log, the mission saver and the flight recorder into the loop."""
+    from companion.logfile import log_event
+
+    comp.on_event.append(lambda kind, fields: log_event(kind, **fields))
+    if saver is not None:
+        def save(kind, _fields):
+            if kind == "mission_uploaded" and comp.last_items is not None:
+                path = saver.save(comp.last_items)
+                log_event("mission_saved", path=str(path))
+
+        comp.on_event.append(save)
+    if recorder is not None:
+        comp.on_event.append(lambda kind, fields: recorder.event(comp, kind, fields))
+        comp.on_cycle.append(lambda: recorder.sample(comp))
 
 
 def run(args) -> int:
@@ -128,6 +202,9 @@ def run(args) -> int:
             key = parse_signing_key(args.signing_key)
         except ValueError as exc:
             raise CliError(str(exc)) from None
+    if args.check:
+        return _check(args, cfg, key)
+    log_handler, saver, recorder = _open_outputs(args)
     try:
         link = Link(args.mavlink, signing_key=key,
                     heartbeat_period_s=1.0, link_timeout_s=cfg.link.heartbeat_timeout_s)
@@ -143,25 +220,38 @@ def run(args) -> int:
 
     old = signal.signal(signal.SIGTERM, on_term)
     bus = None
+    comp = None
     try:
         try:
             link.wait_autopilot(cfg.link.wait_heartbeat_s)
         except LinkError as exc:
             sys.stderr.write(f"rover-planner companion: {exc}\n")
             return 1
+        from companion.logfile import log_event
+
+        log_event("connected", conn=args.mavlink, sysid=link.target.sysid,
+                  compid=link.target.compid)
         bus = _open_bus(args, link.target.sysid)
         comp = Companion(cfg, link, goal, prior, bus)
+        _attach_outputs(comp, saver, recorder)
         try:
             rc = comp.run_forever() if goal is None else comp.run()
         except LinkError as exc:
             sys.stderr.write(f"rover-planner companion: {exc}\n")
             return 1
         log.info("exit %d; counters %s", rc, comp.state()["counters"])
+        log_event("exit", code=rc)
         return rc
     except _Stop:
         return 0
     finally:
         signal.signal(signal.SIGTERM, old)
+        if recorder is not None:
+            recorder.close(comp)
+        if log_handler is not None:
+            from companion.logfile import close_log_file
+
+            close_log_file(log_handler)
         if bus is not None:
             try:
                 bus.close()
