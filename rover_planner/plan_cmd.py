@@ -1,6 +1,9 @@
 """`rover-planner plan`: plan one path on a map file, print it (or JSON), optionally draw it.
 
 Exit 0 when a path is found, 1 when none exists, 2 on bad input (one line on stderr).
+`--wpl FILE --home LAT,LON[,ALT]` also writes the path as a QGC WPL 110 mission (cells ->
+ENU metres with the map's placement -> lat/lon around home), readable by MAVProxy,
+QGroundControl and `rover-planner sim --mission FILE`.
 """
 
 from __future__ import annotations
@@ -46,6 +49,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--obstacles", metavar="FILE", default=None,
                         help="JSON list of dynamic circles [x, y, r] or [x, y, r, vx, vy] in cells")
     parser.add_argument("--seed", type=int, default=None, help="seed of the random planners")
+    parser.add_argument("--wpl", metavar="FILE", default=None,
+                        help="write the path as a QGC WPL 110 waypoint file (needs --home)")
+    parser.add_argument("--home", metavar="LAT,LON[,ALT]", default=None,
+                        help="home (the map's ENU origin) in degrees and metres AMSL, for --wpl")
+
+
+def _home(text: str):
+    from companion.geodesy import Home
+    from rover_planner.cli import CliError
+
+    parts = text.split(",")
+    try:
+        if len(parts) not in (2, 3):
+            raise ValueError("expected LAT,LON or LAT,LON,ALT")
+        return Home(*(float(p) for p in parts))
+    except ValueError as exc:
+        raise CliError(f"--home {text!r}: {exc}") from None
+
+
+def write_wpl_route(path: Path, grid: GridMap, path_cells, home, simplify_tol_m: float = 0.05):
+    """Write a planned path (cell coordinates) as a waypoint file: item 0 = home, then the
+    path simplified within `simplify_tol_m` metres (Douglas-Peucker), start point included."""
+    from companion.geodesy import enu_to_geodetic
+    from companion.routing import simplify
+    from companion.wpl import route_items, write_wpl
+
+    pts_m = simplify(grid.cells_to_world(path_cells), simplify_tol_m)
+    latlon = [enu_to_geodetic(float(x), float(y), home) for x, y in pts_m]
+    write_wpl(path, route_items((home.lat_deg, home.lon_deg, home.alt_m), latlon))
+    return len(latlon)
 
 
 def _load_obstacles(path_text: str) -> list[list[float]]:
@@ -125,6 +158,9 @@ def run(args: argparse.Namespace) -> int:
     except (MapFormatError, ValueError, OSError) as exc:
         raise CliError(str(exc).splitlines()[0]) from None
     obstacles = _load_obstacles(args.obstacles) if args.obstacles else []
+    if (args.wpl is None) != (args.home is None):
+        raise CliError("--wpl and --home go together")
+    home = _home(args.home) if args.home else None
     try:
         result = planner.plan(grid, args.start, args.goal, algorithm=args.algorithm,
                               obstacles=obstacles, seed=args.seed)
@@ -135,6 +171,11 @@ def run(args: argparse.Namespace) -> int:
             draw_png(grid, result, args.start, args.goal, Path(args.png), obstacles)
         except OSError as exc:
             raise CliError(f"cannot write {args.png}: {exc.strerror or exc}") from None
+    if args.wpl and result.found:
+        try:
+            write_wpl_route(Path(args.wpl), grid, result.path, home)
+        except OSError as exc:
+            raise CliError(f"cannot write {args.wpl}: {exc.strerror or exc}") from None
     try:
         _report(result, args.json)
         sys.stdout.flush()
