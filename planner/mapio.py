@@ -294,6 +294,7 @@ _WORLD_KEYS = {
     "obstacle": {"kind", "x_m", "y_m", "radius_m", "width_m", "height_m"},
     "mover": {"x_m", "y_m", "radius_m", "vx_mps", "vy_mps"},
     "random_movers": {"count", "seed", "radius_m", "speed_mps"},
+    "fence": {"polygon_m"},   # sitl_mock's optional geofence (served over MAVLink, not rastered)
 }
 
 
