@@ -290,28 +290,32 @@ _BLOCKED_CHARS = set("@OTW#X1")
 _FREE_CHARS = set(".GS0 _-")
 
 
-def _rows_to_grid(rows: list[str], src: str) -> np.ndarray:
+def _rows_to_grid(rows: list[str]) -> np.ndarray:
+    """Text rows -> occupied[row, col] with row = line index (line 0 at y = 0)."""
     width = max(len(r) for r in rows)
-    occ = np.ones((len(rows), width), dtype=bool)  # row 0 = top = north
+    occ = np.ones((len(rows), width), dtype=bool)
     for i, row in enumerate(rows):
         for j, ch in enumerate(row):
             occ[i, j] = ch not in _FREE_CHARS
-    return occ[::-1].copy()  # row 0 = south, as occupied[row = y, col = x]
+    return occ
 
 
-def read_grid_file(path: Path) -> tuple[np.ndarray, float | None]:
+def read_grid_file(path: Path) -> tuple[np.ndarray, float, tuple[float, float]]:
     """Read a grid map: MovingAI `.map`, ASCII `.txt`, or ROS `.yaml` (+ its `.pgm`).
 
-    Returns (occupied[row, col] with row 0 at the south edge, resolution in metres per cell or
-    None when the format carries none). ROS unknown cells are blocked. Raises `WorldError`.
+    Returns (occupied[row, col], metres per cell, ENU origin of cell (0, 0)'s corner), placed
+    as `planner`'s loader places them so that `GridMap.load(world.toml)` and the mock agree:
+    MovingAI and ASCII grids have 1 m cells at origin (0, 0) with line 0 at y = 0 (row = line,
+    as `.scen` coordinates assume); a ROS map keeps its `resolution` and `origin`, its image is
+    flipped so row 0 is south, and unknown cells are blocked. Raises `WorldError`.
     """
     src = str(path)
     suffix = path.suffix.lower()
     try:
-        if suffix == ".yaml" or suffix == ".yml":
+        if suffix in (".yaml", ".yml"):
             return _read_ros(path)
         if suffix == ".pgm":
-            return _read_pgm(path, 0.65, 0.196, False), None
+            return _read_pgm(path, 0.65, 0.196, False), 1.0, (0.0, 0.0)
         lines = path.read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
         raise WorldError(f"{src}: cannot read: {exc}") from None
@@ -326,13 +330,13 @@ def read_grid_file(path: Path) -> tuple[np.ndarray, float | None]:
         rows = lines[4:4 + h]
         if len(rows) != h or any(len(r) < w for r in rows):
             raise WorldError(f"{src}: expected {h} rows of {w} characters")
-        return _rows_to_grid([r[:w] for r in rows], src), None
+        return _rows_to_grid([r[:w] for r in rows]), 1.0, (0.0, 0.0)
     rows = [r.rstrip("\n") for r in lines if r.strip()]
     if not rows:
         raise WorldError(f"{src}: empty grid")
     if all(set(r.split()) <= {"0", "1"} and " " in r.strip() for r in rows):
         rows = ["".join(r.split()) for r in rows]
-    return _rows_to_grid(rows, src), None
+    return _rows_to_grid(rows), 1.0, (0.0, 0.0)
 
 
 def _read_pgm(path: Path, occupied_thresh: float, free_thresh: float, negate: bool) -> np.ndarray:
@@ -365,7 +369,7 @@ def _read_pgm(path: Path, occupied_thresh: float, free_thresh: float, negate: bo
     return (~free)[::-1].copy()  # occupied and unknown are blocked; row 0 = south
 
 
-def _read_ros(path: Path) -> tuple[np.ndarray, float]:
+def _read_ros(path: Path) -> tuple[np.ndarray, float, tuple[float, float]]:
     meta: dict[str, str] = {}
     for line in path.read_text(encoding="utf-8").splitlines():
         line = line.split("#", 1)[0]
@@ -378,9 +382,11 @@ def _read_ros(path: Path) -> tuple[np.ndarray, float]:
         occ_t = float(meta.get("occupied_thresh", 0.65))
         free_t = float(meta.get("free_thresh", 0.196))
         negate = meta.get("negate", "0").lower() in ("1", "true")
+        origin_txt = meta.get("origin", "[0, 0, 0]").strip("[] ")
+        origin = tuple(float(v) for v in origin_txt.split(",")[:2])
     except (KeyError, ValueError) as exc:
         raise WorldError(f"{path}: bad ROS map yaml ({exc})") from None
-    return _read_pgm(image, occ_t, free_t, negate), resolution
+    return _read_pgm(image, occ_t, free_t, negate), resolution, (origin[0], origin[1])
 
 
 # --------------------------------------------------------------------------- static field
@@ -388,7 +394,8 @@ class StaticWorld:
     """The static part of a world: border, shapes and grid, with distance queries and a raster.
 
     `raster[row, col]` (True = blocked) has `resolution_m` cells laid from the origin: a cell is
-    blocked when it overlaps a shape or a blocked grid-file cell.
+    blocked when its centre lies in a shape or in a blocked grid-file cell (the raster
+    `GridMap.load` makes of the same file). Distances use the exact shapes.
     """
 
     def __init__(self, spec: WorldSpec):
@@ -402,18 +409,18 @@ class StaticWorld:
                                 b.x_m + b.width_m / 2, b.y_m + b.height_m / 2] for b in boxes],
                               float).reshape(-1, 4)
         res = spec.resolution_m
-        cols = int(math.ceil(spec.size_m[0] / res - 1e-9))
-        rows = int(math.ceil(spec.size_m[1] / res - 1e-9))
+        cols = max(1, int(round(spec.size_m[0] / res)))
+        rows = max(1, int(round(spec.size_m[1] / res)))
         self.grid_cells = np.zeros((rows, cols), dtype=bool)
         if spec.map_path is not None:
-            occ, map_res = read_grid_file(spec.map_path)
-            map_res = map_res or res
+            # nearest map cell of each world cell centre (the map in the world's frame)
+            occ, map_res, (ox, oy) = read_grid_file(spec.map_path)
             xs = (np.arange(cols) + 0.5) * res
             ys = (np.arange(rows) + 0.5) * res
-            mi = np.floor(xs / map_res).astype(int)
-            mj = np.floor(ys / map_res).astype(int)
-            ok_i = mi < occ.shape[1]
-            ok_j = mj < occ.shape[0]
+            mi = np.floor((xs - ox) / map_res).astype(int)
+            mj = np.floor((ys - oy) / map_res).astype(int)
+            ok_i = (mi >= 0) & (mi < occ.shape[1])
+            ok_j = (mj >= 0) & (mj < occ.shape[0])
             sub = occ[np.clip(mj, 0, occ.shape[0] - 1)][:, np.clip(mi, 0, occ.shape[1] - 1)]
             self.grid_cells = sub & ok_j[:, None] & ok_i[None, :]
         self._circle_list = [tuple(map(float, c)) for c in self.circles]
@@ -427,17 +434,15 @@ class StaticWorld:
             self._cell_boxes = np.stack([ii * res, jj * res, (ii + 1) * res, (jj + 1) * res], 1)
 
     def _rasterise_shapes(self, rows: int, cols: int) -> np.ndarray:
+        """Cells whose centre lies inside a shape (boundary included), as `planner` rasters."""
         res = self.resolution_m
-        x0 = np.arange(cols)[None, :] * res
-        y0 = np.arange(rows)[:, None] * res
+        xc = (np.arange(cols)[None, :] + 0.5) * res
+        yc = (np.arange(rows)[:, None] + 0.5) * res
         out = np.zeros((rows, cols), dtype=bool)
-        eps = 1e-9
         for cx, cy, r in self.circles:
-            nx = np.clip(cx, x0, x0 + res)
-            ny = np.clip(cy, y0, y0 + res)
-            out |= (nx - cx) ** 2 + (ny - cy) ** 2 < r * r - eps
+            out |= (xc - cx) ** 2 + (yc - cy) ** 2 <= r * r
         for lx, ly, hx, hy in self.boxes:
-            out |= (x0 + res > lx + eps) & (x0 < hx - eps) & (y0 + res > ly + eps) & (y0 < hy - eps)
+            out |= (xc >= lx) & (xc <= hx) & (yc >= ly) & (yc <= hy)
         return out
 
     def signed_distance(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -102,7 +102,7 @@ def test_raster_and_signed_distance_of_shapes():
                       '[[obstacle]]\nkind = "circle"\nx_m = 2.0\ny_m = 6.0\nradius_m = 0.5\n')
     s = StaticWorld(parse_world(text))
     assert s.raster.shape == (16, 20)
-    # box covers x 4..6, y 3.5..4.5 -> cols 8..11, row 7..8 (half-open cells of 0.5 m)
+    # box covers x 4..6, y 3.5..4.5 -> the cells whose centres lie inside: cols 8..11, rows 7..8
     assert s.raster[7:9, 8:12].all() and not s.raster[7:9, 7].any() and not s.raster[6, 8:12].any()
     d, n = s.signed_distance(np.array([[5.0, 6.0], [5.0, 4.0], [2.0, 7.0], [0.2, 3.0]]))
     assert d[0] == pytest.approx(1.5) and tuple(n[0]) == pytest.approx((0, 1))
@@ -114,17 +114,18 @@ def test_raster_and_signed_distance_of_shapes():
 
 
 def test_movingai_grid_file_laid_at_the_origin(tmp_path):
+    # 1 m cells, line 0 at y = 0 (row = line, as the .scen files and planner's loader take it)
     (tmp_path / "g.map").write_text("type octile\nheight 3\nwidth 4\nmap\n@...\n....\n...@\n")
-    (tmp_path / "w.toml").write_text(MINIMAL.replace("size_m = [10.0, 8.0]", "size_m = [2.0, 1.5]")
+    (tmp_path / "w.toml").write_text(MINIMAL.replace("size_m = [10.0, 8.0]", "size_m = [4.0, 3.0]")
                                      .replace("[world]", '[world]\nmap = "g.map"')
-                                     .replace("x_m = 1.0\ny_m = 1.0", "x_m = 1.0\ny_m = 0.75"))
+                                     .replace("x_m = 1.0\ny_m = 1.0", "x_m = 2.0\ny_m = 1.5"))
     s = StaticWorld(load_world(tmp_path / "w.toml"))
-    # file row 0 is the north edge: '@' at top-left -> row 2 col 0; bottom-right -> row 0 col 3
+    assert s.raster.shape == (6, 8)                 # 0.5 m raster of the 1 m cells
     expected = np.zeros((3, 4), bool)
-    expected[2, 0] = expected[0, 3] = True
-    assert np.array_equal(s.raster, expected)
-    d, _ = s.signed_distance(np.array([[1.0, 0.75]]))
-    assert d[0] == pytest.approx(math.hypot(1.0 - 0.5, 1.0 - 0.75), abs=1e-9)  # the (0,1)-(0.5,1.5) cell
+    expected[0, 0] = expected[2, 3] = True
+    assert np.array_equal(s.raster[::2, ::2], expected) and np.array_equal(s.raster[1::2, 1::2], expected)
+    d, _ = s.signed_distance(np.array([[2.0, 1.5]]))
+    assert d[0] == pytest.approx(math.hypot(3.0 - 2.0, 2.0 - 1.5), abs=1e-9)  # cell (3, 2) at x 3..4
 
 
 def test_ros_yaml_pgm_grid(tmp_path):
@@ -132,13 +133,15 @@ def test_ros_yaml_pgm_grid(tmp_path):
     img[0, 1] = 0      # occupied, north row
     img[1, 3] = 205    # unknown -> blocked
     (tmp_path / "m.pgm").write_bytes(b"P5\n4 2\n255\n" + img.tobytes())
-    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 1.0\norigin: [0, 0, 0]\n"
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 1.0\norigin: [1.0, 0, 0]\n"
                                      "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
-    (tmp_path / "w.toml").write_text(MINIMAL.replace("size_m = [10.0, 8.0]", "size_m = [4.0, 2.0]")
+    (tmp_path / "w.toml").write_text(MINIMAL.replace("size_m = [10.0, 8.0]", "size_m = [5.0, 2.0]")
                                      .replace("resolution_m = 0.5", 'resolution_m = 1.0\nmap = "m.yaml"')
                                      .replace("y_m = 1.0", "y_m = 0.5"))
     s = StaticWorld(load_world(tmp_path / "w.toml"))
-    assert s.raster.tolist() == [[False, False, False, True], [False, True, False, False]]
+    # the map's origin is honoured: its column 0 starts at x = 1 m
+    assert s.raster.tolist() == [[False, False, False, False, True],
+                                 [False, False, True, False, False]]
 
 
 def test_missing_map_file_is_named(tmp_path):
@@ -162,3 +165,13 @@ def test_random_movers_are_seeded_and_placed_clear():
     for i, m in enumerate(a):
         for n in a[i + 1:]:
             assert math.hypot(m.x_m - n.x_m, m.y_m - n.y_m) >= m.radius_m + n.radius_m
+
+
+@pytest.mark.parametrize("name", list_worlds())
+def test_the_mock_rasters_each_world_as_gridmap_load_does(name):
+    from planner import GridMap
+
+    g = GridMap.load(load_world(name).source)
+    s = StaticWorld(load_world(name))
+    assert g.occupied.shape == s.raster.shape and g.resolution == s.resolution_m
+    assert np.array_equal(g.occupied, s.raster)
