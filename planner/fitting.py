@@ -188,7 +188,7 @@ def fit_path(points, breaks=None, *, degree: int = 3, grid: GridMap | None = Non
     if prune_turn_rad is not None:
         out = prune_kinks(out, prune_turn_rad, grid, obstacles,
                           floor if check else -math.inf, spacing,
-                          need if check else -math.inf)
+                          need if check else -math.inf, reach if check else 0.0)
     return FitResult(out, counts[0], counts[1], floor)
 
 
@@ -199,8 +199,16 @@ def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor_s, floor
     nxt = np.arange(1, n + 1)
     prv = np.arange(-1, n - 1)
     chord = np.empty((2, 2))
-    bend = np.empty((3, 2))
     none = np.zeros((0, 5))
+    # clearance of the link from each kept point to the next, to the grid and to the circles
+    link = np.full((n, 2), np.inf)
+    for k in range(n - 1):
+        chord[0] = p[k]
+        chord[1] = p[k + 1]
+        if use_grid:
+            link[k, 0] = polyline_min_clearance(occ, True, chord, none, spacing, rmax)
+        if obs.shape[0] > 0:
+            link[k, 1] = polyline_min_clearance(occ, False, chord, obs, spacing, rmax)
     changed = True
     while changed:
         changed = False
@@ -219,33 +227,30 @@ def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor_s, floor
                 cosang = (ux * vx + uy * vy) / (nu * nv)
                 sharp = math.acos(max(-1.0, min(1.0, cosang))) > min_turn
             drop = False
+            cs = np.inf
+            cd = np.inf
             if sharp:
-                chord[0, 0] = p[a, 0]
-                chord[0, 1] = p[a, 1]
-                chord[1, 0] = p[c, 0]
-                chord[1, 1] = p[c, 1]
+                chord[0] = p[a]
+                chord[1] = p[c]
                 own_s = floor_s
                 own_d = floor_d
                 if need > -np.inf:
-                    bend[0] = p[a]
-                    bend[1] = p[k]
-                    bend[2] = p[c]
-                    if use_grid:
-                        own_s = max(floor_s, min(need, polyline_min_clearance(
-                            occ, True, bend, none, spacing, rmax)))
-                    own_d = max(floor_d, min(need, polyline_min_clearance(
-                        occ, False, bend, obs, spacing, rmax)))
+                    # the bend a -> k -> c is the two links it replaces
+                    own_s = max(floor_s, min(need, min(link[a, 0], link[k, 0])))
+                    own_d = max(floor_d, min(need, min(link[a, 1], link[k, 1])))
                 drop = True
                 if use_grid:
-                    drop = polyline_min_clearance(occ, True, chord, none, spacing,
-                                                  rmax) >= own_s - 1e-9
+                    cs = polyline_min_clearance(occ, True, chord, none, spacing, rmax)
+                    drop = cs >= own_s - 1e-9
                 if drop and obs.shape[0] > 0:
-                    drop = polyline_min_clearance(occ, False, chord, obs, spacing,
-                                                  rmax) >= own_d - 1e-9
+                    cd = polyline_min_clearance(occ, False, chord, obs, spacing, rmax)
+                    drop = cd >= own_d - 1e-9
             if drop:
                 keep[k] = False
                 nxt[a] = c
                 prv[c] = a
+                link[a, 0] = cs
+                link[a, 1] = cd
                 changed = True
             k = c
     return keep
@@ -253,19 +258,20 @@ def _prune_kernel(p, min_turn, occ, use_grid, obs, spacing, rmax, floor_s, floor
 
 def prune_kinks(points, min_turn_rad: float, grid: GridMap | None = None, obstacles=None,
                 floor=-math.inf, spacing: float = 0.1,
-                required_clearance: float = -math.inf) -> np.ndarray:
+                required_clearance: float = -math.inf,
+                search_cells: float = CLEARANCE_SEARCH_CELLS) -> np.ndarray:
     """Drop interior points where the heading turns by more than `min_turn_rad`, when the
     chord between their neighbours keeps a clearance >= `floor` (one number, or a pair: to the
     grid, to the obstacles) to `grid` and to `obstacles`, each, and >= min(`required_clearance`,
     the clearance of the two segments it replaces) (a zigzag
     left by a segment that could not be fitted). Repeats until nothing changes; the ends are
-    kept."""
+    kept. Clearances are searched up to `search_cells` (larger ones compare as equal)."""
     p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
     if len(p) < 3:
         return p.copy()
     occ = grid.occupied if grid is not None else np.zeros((1, 1), dtype=bool)
     fs, fd = (floor, floor) if np.isscalar(floor) else floor
     keep = _prune_kernel(p, float(min_turn_rad), occ, grid is not None,
-                         obstacle_array(obstacles), spacing, CLEARANCE_SEARCH_CELLS,
+                         obstacle_array(obstacles), spacing, float(search_cells),
                          float(fs), float(fd), float(required_clearance))
     return p[keep]

@@ -88,10 +88,10 @@ class FusedParams:
     interval_cells: float = 2.0
     iteration_k: int = 10
     local_window_points: int | None = 8
-    fit_degree: int = 3
-    fit_merge_cells: float = 6.0
+    fit_degree: int = 2
+    fit_merge_cells: float = 8.0
     fit_max_deviation_cells: float = 0.75
-    prune_turn_deg: float = 30.0
+    prune_turn_deg: float = 5.0
     fit: bool = True
     fallback: bool = True
     raster_margin_cells: float = 0.1
@@ -381,7 +381,7 @@ class FusedPlanner:
             return fail("start-blocked", why="pose outside the map")
         if float(np.hypot(*(goal - pos))) <= p.apf.goal_tolerance_cells:
             pts = np.vstack([pos, goal])
-            return Route(True, pts, glob_pts, float(now_s), False, "at-goal", {})
+            return Route(True, pts, glob_pts, float(now_s), False, "at-goal", {"local_points": 2})
 
         replanned = False
         reason = "reused"

@@ -60,13 +60,15 @@ def test_statistics_over_200_seeded_random_maps():
     assert reachable >= 190
     assert reached / reachable >= 0.98
     t = np.array(turning)
-    # the fitted route turns less than the raw A* path on average (measured: about -23 %)
-    assert t[:, 3].mean() < 0.9 * t[:, 0].mean()
+    # the fitted route turns less than the raw A* path: on average (measured: -56 %) and in
+    # most cases (measured: 82 %; the rest are detours round obstacles the raw path ignores)
+    assert t[:, 3].mean() < 0.7 * t[:, 0].mean()
     assert np.median(t[:, 3]) < np.median(t[:, 0])
-    # and than the A* path that avoids the same obstacles, in most cases (measured: ~78 %)
-    assert np.mean(t[:, 3] < t[:, 1]) >= 0.7
-    # fitting is what smooths the APF's route (measured: about -80 %)
-    assert t[:, 3].mean() < 0.5 * t[:, 2].mean()
+    assert np.mean(t[:, 3] < t[:, 0]) >= 0.75
+    # and than the A* path that avoids the same obstacles (measured: 94 % of cases)
+    assert np.mean(t[:, 3] < t[:, 1]) >= 0.85
+    # fitting is what smooths the APF's route (measured: -85 %)
+    assert t[:, 3].mean() < 0.3 * t[:, 2].mean()
 
 
 def test_paper_map_with_20_random_obstacles():
@@ -168,7 +170,8 @@ def test_driving_among_moving_obstacles_keeps_clear_and_arrives():
         for k in range(400):
             route = planner.update((pose[0], pose[1], 0.0), movers, 0.1 * k)
             if route.found:
-                assert min_clearance(route.points[:40], None, movers) >= ROBOT_R - 1e-9
+                local = route.points[:route.info["local_points"]]
+                assert min_clearance(local, None, movers) >= ROBOT_R - 1e-9
                 if route.reason == "at-goal":
                     arrived += 1
                     break
