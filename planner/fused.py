@@ -77,8 +77,9 @@ class FusedParams:
     `global_algorithm`: the grid search `plan` runs for the global path. Default
     "weighted-contour-astar" (A* on length * (1 + w * contour height / 10), the principled form
     of the paper's contour preference): over 200 seeded random 20x20 maps with 20 obstacles it
-    gave the fused route 12 % less total turning than "improved-astar" (the paper's greedy
-    screening, which detours round whole blocks), at the same success rate.
+    gave the fused route 20 % less total turning than "improved-astar" (the paper's greedy
+    screening, which detours round whole blocks: 1.67 against 2.10 rad on average), at the
+    same success rate (199 of 199).
     `apf`: gains and limits of the improved APF (its robot radius, R and K are taken from here).
     """
 
