@@ -161,8 +161,8 @@ def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
     closer than that to the edge of the nearest blocked cell (its square; nearest by centre,
     from a Euclidean feature transform) or to the map's border."""
     occ = np.asarray(occupied, dtype=bool)
-    if radius_cells <= 0:
-        return occ.copy()
+    if radius_cells <= 0.5:
+        return occ.copy()   # every free centre is >= 0.5 from a blocked cell's edge and the border
     fenced = np.pad(occ, 1, constant_values=True)
     _, (jj, ii) = ndimage.distance_transform_edt(~fenced, return_indices=True)
     rows, cols = np.indices(fenced.shape)
@@ -319,9 +319,11 @@ class FusedPlanner:
     def _plan_global(self, start_cell, goal_cell):
         p = self.params
         raw = self._grid.occupied
-        occ = self._inflated_grid().copy()
-        _open_around(occ, raw, start_cell, self._clearance_cells())
-        _open_around(occ, raw, goal_cell, self._clearance_cells())
+        occ = self._inflated_grid()
+        if self._clearance_cells() > 0.5:
+            occ = occ.copy()
+            _open_around(occ, raw, start_cell, self._clearance_cells())
+            _open_around(occ, raw, goal_cell, self._clearance_cells())
         res = _search(occ, start_cell, goal_cell, p.global_algorithm, p.contour_influence_cells,
                       self.should_stop, self.max_expansions)
         return res
