@@ -19,9 +19,9 @@ pytestmark = [pytest.mark.zenoh, pytest.mark.e2e, pytest.mark.slow]
 SPEEDUP = "4"
 
 
-def _sim(port, sysid, world, results):
+def _sim(port, sysid, world, results, speedup=SPEEDUP):
     return Proc(rover_planner("sim", "--world", str(world), "--listen", f"tcp:127.0.0.1:{port}",
-                              "--sysid", str(sysid), "--speedup", SPEEDUP,
+                              "--sysid", str(sysid), "--speedup", str(speedup),
                               "--results", str(results)))
 
 
@@ -104,7 +104,9 @@ def test_fleet_of_three_through_one_router(tmp_path):
             world = tmp_path / f"w{sysid}.toml"
             world.write_text(WORLD.format(x_m=2.0 + 3.0 * sysid))
             sim_ports[sysid] = free_port()
-            procs.append(_sim(sim_ports[sysid], sysid, world, tmp_path / f"r{sysid}.json"))
+            # real time: three parked rovers need no speed-up, and six processes share the CPU
+            procs.append(_sim(sim_ports[sysid], sysid, world, tmp_path / f"r{sysid}.json",
+                              speedup=1))
             procs[-1].wait_line("ready")
         for sysid in (1, 2, 3):
             procs.append(_companion(sim_ports[sysid], "--zenoh-mode", "client",
@@ -113,14 +115,24 @@ def test_fleet_of_three_through_one_router(tmp_path):
         procs.append(router)
         router.wait_line("ready router")
 
+        last = {}
+
         def three():
             res = subprocess.run(
                 rover_planner("watch", "--zenoh-mode", "client", "--connect", router_ep,
                               "--once", "--json", "--timeout-s", "3"),
                 capture_output=True, text=True, timeout=60)
             out = json.loads(res.stdout) if res.stdout.strip() else {"rovers": {}}
+            last["rovers"] = sorted(out["rovers"])
             return out if set(out["rovers"]) == {"1", "2", "3"} else None
-        out = wait_until(three, timeout_s=60.0, step_s=0.5, what="watch seeing rovers 1, 2, 3")
+        try:
+            out = wait_until(three, timeout_s=60.0, step_s=0.5,
+                             what="watch seeing rovers 1, 2, 3")
+        except BaseException:
+            for p in procs[3:6]:
+                print("companion exit", p.p.poll(), p.stderr_text()[-1500:])
+            print("watch last saw", last)
+            raise
         for sysid in (1, 2, 3):
             st = out["rovers"][str(sysid)]
             assert st["schema"] == 1 and st["sysid"] == sysid
@@ -128,7 +140,8 @@ def test_fleet_of_three_through_one_router(tmp_path):
         for p in procs[3:6]:
             assert p.p.poll() is None, p.stderr_text()[-2000:]
         # SIGTERM closes each companion's bus: they exit 0 instead of hanging at exit
-        assert [p.stop() for p in procs[3:6]] == [0, 0, 0]
+        rcs = [p.stop() for p in procs[3:6]]
+        assert rcs == [0, 0, 0], [p.stderr_text()[-800:] for p in procs[3:6]]
     finally:
         for p in reversed(procs):
             p.__exit__(None, None, None)
