@@ -12,25 +12,12 @@ import subprocess
 import pytest
 from companion.zenoh_config import open_session
 
-from zenoh_helpers import Collector, Proc, free_port, rover_planner, wait_until
+from zenoh_helpers import (Collector, Proc, companion_proc as _companion, free_port,
+                           rover_planner, sim_proc, wait_until)
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.e2e, pytest.mark.slow]
 
-SPEEDUP = "4"
-
-
-def _sim(port, sysid, world, results, speedup=SPEEDUP):
-    return Proc(rover_planner("sim", "--world", str(world), "--listen", f"tcp:127.0.0.1:{port}",
-                              "--sysid", str(sysid), "--speedup", str(speedup),
-                              "--results", str(results)))
-
-
-def _companion(port, *zenoh_args, goal=None):
-    argv = ["companion", "--mavlink", f"tcp:127.0.0.1:{port}", "--auto-arm",
-            "--goal-tolerance-m", "0.5", *zenoh_args]
-    if goal is not None:
-        argv += ["--goal-enu", f"{goal[0]},{goal[1]}"]
-    return Proc(rover_planner(*argv))
+SPEEDUP = 4
 
 
 def _latest_state(collector, sysid):
@@ -42,7 +29,7 @@ def test_goal_over_zenoh_redirects_a_running_rover(tmp_path):
     sim_port, zep = free_port(), f"tcp/127.0.0.1:{free_port()}"
     results = tmp_path / "results.json"
     new_goal = (15.0, 4.0)      # the world's goal is (15, 15); the rover starts at (2, 2)
-    with _sim(sim_port, 1, "open-field", results) as sim:
+    with sim_proc(sim_port, 1, "open-field", results, speedup=SPEEDUP) as sim:
         sim.wait_line("ready")
         with _companion(sim_port, "--zenoh-listen", zep, goal=(15.0, 15.0)) as comp:
             s = open_session("peer", [zep], timeout_s=20.0)
@@ -105,8 +92,8 @@ def test_fleet_of_three_through_one_router(tmp_path):
             world.write_text(WORLD.format(x_m=2.0 + 3.0 * sysid))
             sim_ports[sysid] = free_port()
             # real time: three parked rovers need no speed-up, and six processes share the CPU
-            procs.append(_sim(sim_ports[sysid], sysid, world, tmp_path / f"r{sysid}.json",
-                              speedup=1))
+            procs.append(sim_proc(sim_ports[sysid], sysid, world, tmp_path / f"r{sysid}.json",
+                                  speedup=1))
             procs[-1].wait_line("ready")
         for sysid in (1, 2, 3):
             procs.append(_companion(sim_ports[sysid], "--zenoh-mode", "client",

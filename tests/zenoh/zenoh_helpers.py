@@ -119,3 +119,19 @@ def rover_planner(*args):
     import sys
 
     return [sys.executable, "-m", "rover_planner", *args]
+
+
+def sim_proc(port, sysid, world, results, speedup=1.0):
+    """`rover-planner sim` of `world` on tcp:127.0.0.1:port (wait for its "ready" line)."""
+    return Proc(rover_planner("sim", "--world", str(world), "--listen", f"tcp:127.0.0.1:{port}",
+                              "--sysid", str(sysid), "--speedup", str(speedup),
+                              "--results", str(results)))
+
+
+def companion_proc(port, *zenoh_args, goal=None):
+    """`rover-planner companion` on the sim at tcp:127.0.0.1:port, arming itself."""
+    argv = ["companion", "--mavlink", f"tcp:127.0.0.1:{port}", "--auto-arm",
+            "--goal-tolerance-m", "0.5", *zenoh_args]
+    if goal is not None:
+        argv += ["--goal-enu", f"{goal[0]},{goal[1]}"]
+    return Proc(rover_planner(*argv))
