@@ -47,7 +47,7 @@ def draw_record(record_path, png_path) -> Path:
                       extent=(origin[0], origin[0] + w * res, origin[1], origin[1] + h * res))
             rows, cols = np.nonzero(occ)
             pts.append(np.c_[origin[0] + (cols + 0.5) * res, origin[1] + (rows + 0.5) * res])
-            ax.plot([], [], "s", color="0.45", label="sensed obstacles (last map)")
+            ax.plot([], [], "s", color="0.45", label="companion's grid: map, fence, sensed (last)")
 
     routes, last_route = [], None
     for s in samples:
