@@ -33,8 +33,9 @@ def _pair(text: str, what: str) -> tuple[float, float]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of `rover-planner companion` (see DESIGN.md)."""
-    parser.add_argument("--mavlink", required=True, metavar="CONN",
-                        help="pymavlink connection: tcp:H:P, udpin:H:P, udpout:H:P, /dev/ttyX,BAUD")
+    parser.add_argument("--mavlink", metavar="CONN",
+                        help="pymavlink connection: tcp:H:P, udpin:H:P, udpout:H:P, /dev/ttyX,BAUD "
+                             "(required here or as [run] mavlink in --config)")
     goal = parser.add_mutually_exclusive_group()
     goal.add_argument("--goal-enu", metavar="X,Y", help="goal in metres east,north of home")
     goal.add_argument("--goal", metavar="LAT,LON", help="goal latitude,longitude in degrees")
@@ -46,7 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-listen", action="append", default=[], metavar="EP",
                         help="zenoh endpoint to listen on (repeatable)")
     parser.add_argument("--no-zenoh", action="store_true", help="no zenoh debug bus")
-    parser.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer")
+    parser.add_argument("--zenoh-mode", choices=["peer", "client"], default=None,
+                        help="zenoh session mode (default peer)")
     parser.add_argument("--goal-tolerance-m", type=float, default=None,
                         help="goal reached within this distance (default 0.5)")
     parser.add_argument("--auto-arm", action="store_true", default=None,
@@ -87,6 +89,35 @@ def _open_bus(args, sysid: int):
 
 class _Stop(Exception):
     pass
+
+
+def _merge_run_settings(args, rs) -> None:
+    """Fill flags not given on the command line from the config file's [run] table."""
+    from rover_planner.cli import CliError
+
+    from companion.run_config import read_signing_key_file
+
+    for name in ("mavlink", "map", "log_file", "record", "save_missions"):
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(rs, name))
+    if args.mavlink is None:
+        raise CliError("--mavlink CONN is required (or mavlink = \"CONN\" in the --config "
+                       "file's [run] table)")
+    if rs.zenoh is False:
+        args.no_zenoh = True
+    args.zenoh_mode = args.zenoh_mode or rs.zenoh_mode or "peer"
+    args.zenoh_connect = args.zenoh_connect or list(rs.zenoh_connect)
+    args.zenoh_listen = args.zenoh_listen or list(rs.zenoh_listen)
+    if args.auto_arm is None and rs.auto_arm:
+        args.auto_arm = True
+    if args.log_level_sub is None:
+        args.log_level_sub = rs.log_level
+    if args.signing_key is None and rs.signing_key_file:
+        try:
+            args.signing_key = read_signing_key_file(rs.signing_key_file)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CliError(f"[run] signing_key_file {rs.signing_key_file}: "
+                           f"{getattr(exc, 'strerror', None) or exc}") from None
 
 
 def _check(args, cfg, key) -> int:
@@ -156,20 +187,22 @@ def run(args) -> int:
     """Run the companion; returns the exit code of the contract."""
     from rover_planner.cli import CliError
 
-    from companion.config import ConfigError, load_config
+    from companion.config import ConfigError
+    from companion.run_config import load_companion_file
     from companion.link import Link, LinkError, parse_signing_key
     from companion.loop import Companion, GoalSpec
 
-    if args.log_level_sub:
-        logging.getLogger().setLevel(args.log_level_sub)
     try:
-        cfg = load_config(args.config)
+        cfg, run_file = load_companion_file(args.config)
+        _merge_run_settings(args, run_file)
         cfg = cfg.with_overrides(rate_hz=args.rate_hz, goal_tolerance_m=args.goal_tolerance_m,
                                  auto_arm=True if args.auto_arm else None)
     except FileNotFoundError:
         raise CliError(f"--config {args.config}: no such file") from None
     except (ConfigError, TypeError) as exc:
         raise CliError(str(exc)) from None
+    if args.log_level_sub:
+        logging.getLogger().setLevel(args.log_level_sub)
     goal = None
     if args.goal_enu:
         x, y = _pair(args.goal_enu, "--goal-enu")
