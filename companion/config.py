@@ -64,7 +64,7 @@ class MissionConfig:
     max_spacing_m: float = 2.0
     turn_spacing_m: float = 0.5
     first_wp_min_m: float = 0.4
-    horizon_m: float = 10.0
+    horizon_m: float = 12.0
     max_items: int = 30
 
 
@@ -105,7 +105,7 @@ class LoopConfig:
     deviation_m: float = 0.3
     deviation_horizon_m: float = 5.0
     min_upload_interval_s: float = 1.0
-    end_margin_m: float = 3.0
+    end_margin_m: float = 5.0
     unreachable_after_s: float = 8.0
     blocked_give_up_s: float = 120.0
     grid_update_period_s: float = 0.5

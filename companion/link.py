@@ -13,7 +13,7 @@ and messages carrying NaN or out-of-range values are dropped and counted in `cou
 Time: `AutopilotClock` turns the autopilot's `time_boot_ms` into a clock the companion runs on,
 extrapolated between messages at the measured autopilot-to-wall rate (about the sim speed-up),
 so that timeouts and rates mean the same thing against a sim at speed-up as on a real rover.
-A clock jump backwards (or a heartbeat gap followed by a fresh heartbeat) is an autopilot
+A clock jump backwards (or a reconnect after the link dropped) is an autopilot
 reboot: `Link.reboots` counts it and the owner re-synchronises (streams, home, mission).
 """
 
@@ -239,6 +239,8 @@ class Link:
         try:
             self._open()
             log.info("link %s reconnected", self.conn_str)
+            if self.target is not None:
+                self._reboot_pending = True  # whatever happened meanwhile: re-synchronise
         except LinkError:
             self.counters["reconnect_failures"] += 1
 
@@ -319,9 +321,10 @@ class Link:
             now = self._wall()
             gap_ap_s = (now - self._last_hb_wall) * self.clock.rate
             if self.last_heartbeat is not None and gap_ap_s > self.link_timeout_s:
+                # not by itself a reboot (a busy companion reads late too): a reboot shows as
+                # time_boot_ms going backwards, or as a reconnect after the link dropped
                 log.warning("autopilot heartbeat back after %.1f s (autopilot time)", gap_ap_s)
                 self.counters["heartbeat_gaps"] += 1
-                self._reboot_pending = True
             self.last_heartbeat = msg
             self._last_hb_wall = now
         tb = getattr(msg, "time_boot_ms", None)

@@ -105,6 +105,8 @@ class MissionClient:
             self.link.send("mission_count_send", sysid, compid, n, mission_type)
 
         send_count()
+        # a hard bound however the autopilot behaves: every item may take all its retries
+        deadline_ap = self.link.clock.now_s() + (n + 1) * self.item_timeout_s * (self.retries + 1)
         last_sent: int | None = None
         sent_last_item = False
         tries = 0
@@ -116,7 +118,12 @@ class MissionClient:
                     and m.target_system == me[0] and m.target_component in (0, me[1]))
 
         while True:
+            if self.link.clock.now_s() > deadline_ap:
+                self.upload_failures += 1
+                raise MissionError(f"upload of {n} items did not finish in time")
             msg = self.link.wait_for(mine, types, self.item_timeout_s)
+            if msg is not None:
+                log.debug("upload: %s", msg)
             if msg is None:
                 tries += 1
                 self.link.counters["mission_timeouts"] += 1
