@@ -11,13 +11,14 @@ What the companion needs (anything missing makes the check fail, exit 1, naming 
 - an autopilot heartbeat that is ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA, so the Rover mode
   numbers HOLD 4 / AUTO 10 mean what the companion sends) on a ground rover or boat;
 - GLOBAL_POSITION_INT and ATTITUDE at least twice per `loop.telemetry_max_age_s`, and
-  OBSTACLE_DISTANCE from the autopilot (system and component of its heartbeat; the link
-  ignores other sources) at least twice per `loop.lidar_max_age_s` (rates in autopilot time);
+  OBSTACLE_DISTANCE at least twice per `loop.lidar_max_age_s` (rates in autopilot time), from
+  the vehicle's system id (any component: ArduPilot does not send OBSTACLE_DISTANCE itself, a
+  lidar driver beside it does; the mock sends it from the autopilot's component);
 - HOME_POSITION (home set);
 - when AUTOPILOT_VERSION arrives: the MISSION_INT capability (uploads are MISSION_ITEM_INT).
 Reported without failing: firmware version, mode and arming, MISSION_CURRENT, the fence
-(the companion plans without one), WP_RADIUS, FENCE_ENABLE, PRX1_TYPE, and OBSTACLE_DISTANCE
-seen from another component (a lidar driver talking past the autopilot).
+(the companion plans without one), WP_RADIUS, FENCE_ENABLE, PRX1_TYPE, and which components
+send OBSTACLE_DISTANCE (another system's are ignored).
 """
 
 from __future__ import annotations
@@ -280,11 +281,11 @@ def check_link(link: Link, cfg: Config, listen_s: float = DEFAULT_LISTEN_S) -> H
             else:
                 why = f"{st.rate_hz:.1f} Hz < {st.needed_hz:.1f} Hz"
             if st.name == "OBSTACLE_DISTANCE":
-                others = {k: n for k, n in sources.items() if k != (target.sysid, target.compid)}
+                others = sorted(k for k in sources if k[0] != target.sysid)
                 if others:
-                    who = ", ".join(f"{s}/{c}" for s, c in sorted(others))
-                    why += (f" from the autopilot; seen from sysid/compid {who} only, which the "
-                            "companion ignores")
+                    who = ", ".join(f"{s}/{c}" for s, c in others)
+                    why += (f" from system {target.sysid}; seen from sysid/compid {who} only, "
+                            "which the companion ignores")
             rep.missing.append(f"{st.name} ({why})")
     rep.streams = stats
     rep.obstacle_sources = dict(sources)

@@ -311,7 +311,12 @@ class Link:
                 self.last_heartbeat = msg
                 self._last_hb_wall = self._wall()
             return
-        if msg.get_srcSystem() != self.target.sysid or msg.get_srcComponent() != self.target.compid:
+        if msg.get_srcSystem() != self.target.sysid or (
+                msg.get_srcComponent() != self.target.compid and not (
+                    t == "OBSTACLE_DISTANCE" and msg.get_srcComponent() != COMPANION_COMPID)):
+            # OBSTACLE_DISTANCE may come from another component of the vehicle: ArduPilot
+            # consumes it (PRX1_TYPE = 2) but does not send it, so on a rover it is a lidar
+            # driver's (e.g. MAV_COMP_ID_OBSTACLE_AVOIDANCE), routed past the autopilot
             self.counters["other_sources"] += 1
             return
         if not message_is_sane(msg):
