@@ -219,6 +219,7 @@ class CompanionProc:
                                   env=dict(os.environ, PYTHONUNBUFFERED="1"))
         self.session = None
         self._latest: dict = {}
+        self.states: list = []            # (monotonic s, planner/state) as received
         self._lock = threading.Lock()
 
     def open_zenoh(self, timeout_s: float = 30.0) -> None:
@@ -229,8 +230,12 @@ class CompanionProc:
 
         def on_sample(sample):
             leaf = str(sample.key_expr).split("/planner/", 1)[-1]
+            obj = json.loads(sample.payload.to_bytes())
             with self._lock:
-                self._latest[leaf] = json.loads(sample.payload.to_bytes())
+                self._latest[leaf] = obj
+                if leaf == "state":
+                    self.states.append((time.monotonic(), obj))
+                    del self.states[:-5000]
 
         self.session.declare_subscriber("rover/1/planner/**", on_sample)
 
@@ -238,6 +243,10 @@ class CompanionProc:
         """The latest rover/1/planner/<leaf> payload seen (None before the first)."""
         with self._lock:
             return self._latest.get(leaf)
+
+    def put_goal(self, x_m: float, y_m: float) -> None:
+        """Send an ENU goal on rover/1/goal."""
+        self.session.put("rover/1/goal", json.dumps({"schema": 1, "x_m": x_m, "y_m": y_m}))
 
     def state(self) -> dict | None:
         """The latest planner/state seen (None before the first)."""
