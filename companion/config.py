@@ -213,7 +213,32 @@ def _line_of(text: str, section: str, key: str | None) -> int | None:
             continue
         if key is not None and current == section and re.match(rf"^{re.escape(key)}\s*=", s):
             return n
+        # dotted keys at the top level: `loop.rate_hz = 5`
+        if current is None and re.match(
+                rf"^{re.escape(section)}\s*\.\s*{re.escape(key or '')}\s*[=.]" if key
+                else rf"^{re.escape(section)}\s*\.", s):
+            return n
     return None
+
+
+def _check_planner(table: dict, where) -> None:
+    """`[planner]` keys must be FusedParams fields with values FusedParams accepts."""
+    import difflib
+
+    from planner.fused import FusedParams
+
+    names = [f.name for f in dataclasses.fields(FusedParams) if f.name != "apf"]
+    for key in table:
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f" (did you mean planner.{close[0]}?)" if close else ""
+            raise ConfigError(f"{where('planner', key)}: unknown key planner.{key}{hint}")
+    try:
+        FusedParams(**table)
+    except (TypeError, ValueError) as exc:
+        m = re.search(r"FusedParams\.(\w+)", str(exc))
+        key = m.group(1) if m and m.group(1) in table else None
+        raise ConfigError(f"{where('planner', key)}: planner: {exc}") from None
 
 
 def load_config(path: str | Path | None) -> Config:
@@ -241,6 +266,7 @@ def config_from_dict(data: dict, *, text: str = "", source: str = "config") -> C
         if section == "planner":
             if not isinstance(value, dict):
                 raise ConfigError(f"{where(section, None)}: [planner] must be a table")
+            _check_planner(value, where)
             parts["planner"] = dict(value)
             continue
         cls = _SECTIONS.get(section)
@@ -252,7 +278,11 @@ def config_from_dict(data: dict, *, text: str = "", source: str = "config") -> C
         names = {f.name for f in dataclasses.fields(cls)}
         for key in value:
             if key not in names:
-                raise ConfigError(f"{where(section, key)}: unknown key {section}.{key}")
+                import difflib
+
+                close = difflib.get_close_matches(key, sorted(names), n=1)
+                hint = f" (did you mean {section}.{close[0]}?)" if close else ""
+                raise ConfigError(f"{where(section, key)}: unknown key {section}.{key}{hint}")
         kwargs = {}
         for key, v in value.items():
             default = getattr(cls(), key)

@@ -56,6 +56,11 @@ def test_example_documents_every_setting_with_its_default(tmp_path):
     ("[run]\nmavlink = \"tcp:127.0.0.1:5760\"\nzenoh_mode = \"mesh\"\n", 3,
      ["run.zenoh_mode", "peer, client", "'mesh'"]),
     ("[run]\nmavlnk = \"tcp:127.0.0.1:5760\"\n", 2, ["unknown key run.mavlnk"]),
+    ("[loop]\nrate_hx = 5\n", 2, ["unknown key loop.rate_hx (did you mean loop.rate_hz?)"]),
+    ("# tuned\n[planner]\nfit_degre = 3\n", 3, ["unknown key planner.fit_degre",
+                                               "did you mean planner.fit_degree?"]),
+    ("[planner]\nfit = true\nfit_degree = 9\n", 3, ["FusedParams.fit_degree must be 1..7"]),
+    ("loop.rate_hz = 500\n", 1, ["loop.rate_hz", "out of range"]),
 ])
 def test_bad_config_is_one_line_naming_key_and_line(tmp_path, capsys, body, line, words):
     path = tmp_path / "companion.toml"
