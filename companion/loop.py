@@ -472,6 +472,7 @@ class Companion:
             self.counters["no_route_cycles"] += 1
             log.info("no route: %s %s", route.reason if route else "error",
                      route.info if route else "")
+            return self._no_route(now, route.reason if route is not None else "planning error")
         self.route_stamp_s = route.stamp_s
         route_m = g0.cells_to_world(route.points)
         mc = self.cfg.mission
