@@ -39,7 +39,8 @@ class FakeAutopilot(MiniAutopilot):
 
     `distances_cm`: the 72 OBSTACLE_DISTANCE readings (default: nothing within 12 m).
     `lat_e7`, `lon_e7`: the rover's position (default home). `scan_fields`: extra
-    OBSTACLE_DISTANCE fields (increment, increment_f, min/max_distance) per scan.
+    OBSTACLE_DISTANCE fields (time_usec, increment, increment_f, min/max_distance, angle_offset,
+    frame) per scan.
     """
 
     def __init__(self, **kw):
@@ -116,7 +117,7 @@ class FakeAutopilot(MiniAutopilot):
         f = dict(increment=5, min_distance=20, max_distance=1200, increment_f=0.0,
                  angle_offset=0.0, frame=mavlink.MAV_FRAME_BODY_FRD)
         f.update(self.scan_fields)
-        m.obstacle_distance_send(t * 1000, mavlink.MAV_DISTANCE_SENSOR_LASER,
+        m.obstacle_distance_send(f.pop("time_usec", t * 1000), mavlink.MAV_DISTANCE_SENSOR_LASER,
                                  list(self.distances_cm), f["increment"], f["min_distance"],
                                  f["max_distance"], f["increment_f"], f["angle_offset"],
                                  f["frame"])
