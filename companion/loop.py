@@ -114,6 +114,7 @@ class Companion:
         self.goal_m: tuple[float, float] | None = None
         self.home: Home | None = None
         self._goal_queue: queue.Queue = queue.Queue()
+        self._stop_requested = False
         self.uploaded_m: np.ndarray | None = None   # waypoints 1..N of the mission in use (ENU)
         self.uploaded_to_goal = False
         self._last_upload_s = -math.inf
@@ -358,6 +359,10 @@ class Companion:
         return False
 
     # --- the loop -------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask `run` to return (0) at the end of the current wait; thread-safe."""
+        self._stop_requested = True
+
     def run_forever(self) -> int:
         """Like `run`, but a reached or unreachable goal only ends that goal; runs until stopped."""
         return self.run(exit_when_done=False)
@@ -370,7 +375,7 @@ class Companion:
         self._event("started")
         period = 1.0 / self.cfg.loop.rate_hz
         next_tick = self.link.clock.now_s()
-        while True:
+        while not self._stop_requested:
             now = self.link.clock.now_s()
             if now < next_tick:
                 self.link.poll(self.link.clock.wall_for(min(next_tick - now, period)))
@@ -397,6 +402,7 @@ class Companion:
                     hook()
                 except Exception:
                     log.exception("cycle hook failed")
+        return 0  # stopped from outside
 
     def cycle(self) -> int | None:
         """One replanning cycle; returns an exit code when the run is over."""

@@ -177,7 +177,7 @@ class WorldModel:
         self.last_scan_s: float | None = None
         self._last_decay_s: float | None = None
         self.counters = {"close_readings": 0, "bad_readings": 0, "scans_without_pose": 0,
-                         "empty_scans": 0}
+                         "empty_scans": 0, "sparse_scans": 0}
 
     # --- construction helpers ------------------------------------------------------------
     @classmethod
@@ -269,7 +269,11 @@ class WorldModel:
         was_free[on] = self.logodds[hj_[on], hi_[on]] < 0.0
         self._integrate_scan(scan, pose_x_m, pose_y_m)
         self._update_tracks(scan, pose_x_m, pose_y_m, now_s, was_free)
-        self.last_scan_s = now_s
+        n_sectors = max(int(round(360.0 / scan.increment_deg)), 1)
+        if len(scan.angle_rad) >= self.cfg.min_valid_fraction * min(n_sectors, 72):
+            self.last_scan_s = now_s   # a scan that sees most of the circle: the rover can see
+        else:
+            self.counters["sparse_scans"] += 1
         self.scans += 1
         return scan
 

@@ -48,25 +48,39 @@ class MiniAutopilot(threading.Thread):
         self.rx_items = []
         self.heard_companion_heartbeat = None
         self._upload = None
+        self.armed = False
+        self.scans_paused = threading.Event()
+        self.mode_log: list = []  # (time_boot_ms, mode) for every DO_SET_MODE received
 
     def boot_ms(self):
         return int((time.monotonic() - self.t0) * 1000)
 
     def run(self):
-        next_hb = 0.0
+        next_tick = 0.0
+        tick = 0
         while not self.stop_flag.is_set():
             now = time.monotonic()
-            if now >= next_hb:
-                next_hb = now + 0.2
+            if now >= next_tick:
+                next_tick = now + 0.1
+                tick += 1
                 m = self.conn.mav
                 try:
-                    # a ground station on the same link first: must be ignored
-                    m.srcSystem = 255
-                    m.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                    m.srcSystem = self.sysid
-                    m.heartbeat_send(mavlink.MAV_TYPE_GROUND_ROVER,
-                                     mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                     mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.mode, 4)
+                    if tick % 5 == 1:
+                        # a ground station on the same link first: must be ignored
+                        m.srcSystem = 255
+                        m.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                         0, 0, 0)
+                        m.srcSystem = self.sysid
+                        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                        if self.armed:
+                            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                        m.heartbeat_send(mavlink.MAV_TYPE_GROUND_ROVER,
+                                         mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, 4)
+                    if not self.scans_paused.is_set():
+                        m.obstacle_distance_send(self.boot_ms() * 1000,
+                                                 mavlink.MAV_DISTANCE_SENSOR_LASER, [1201] * 72,
+                                                 5, 20, 1200, 5.0, 0.0,
+                                                 mavlink.MAV_FRAME_BODY_FRD)
                     m.global_position_int_send(self.boot_ms(), -353632620, 1491652370, 584000,
                                                0, 0, 0, 0, 9000)
                     m.attitude_send(self.boot_ms(), 0.0, 0.0, 1.5707963, 0, 0, 0)
@@ -88,6 +102,9 @@ class MiniAutopilot(threading.Thread):
             self.commands.append((msg.command, msg.param1, msg.param2))
             if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
                 self.mode = int(msg.param2)
+                self.mode_log.append((self.boot_ms(), self.mode))
+            if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+                self.armed = msg.param1 == 1
             if msg.command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
                 self.current = int(msg.param1)
             m.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0, *src)

@@ -146,3 +146,45 @@ def test_unsigned_autopilot_rejected_when_signing(autopilot):
         assert link.master.mav.signing.reject_count > 0
     finally:
         link.close()
+
+
+def test_blind_rover_holds_within_1_5_s_and_resumes(autopilot):
+    """The companion against a MAVLink peer whose range scans stop, then come back."""
+    import threading
+
+    from companion.config import Config
+    from companion.loop import Companion, GoalSpec
+
+    cfg = Config().with_overrides(auto_arm=True)
+    link = Link(f"tcp:127.0.0.1:{autopilot.port}")
+    link.wait_autopilot(10.0)
+    comp = Companion(cfg, link, GoalSpec(x_m=6.0, y_m=2.0))
+    result = {}
+    th = threading.Thread(target=lambda: result.setdefault("rc", comp.run()), daemon=True)
+    th.start()
+    try:
+        def wait_mode(mode, after_ms, timeout_s=60.0):
+            import time
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                hits = [t for t, m in list(autopilot.mode_log) if m == mode and t >= after_ms]
+                if hits:
+                    return hits[0]
+                time.sleep(0.02)
+            raise AssertionError(f"mode {mode} never set after {after_ms} ms: {autopilot.mode_log}")
+
+        t_auto = wait_mode(AUTO, 0)
+        assert len(autopilot.mission) >= 2 and autopilot.armed
+        autopilot.scans_paused.set()
+        t_blind = autopilot.boot_ms()
+        t_hold = wait_mode(4, t_blind)
+        assert t_hold - t_blind <= 1500, f"HOLD {t_hold - t_blind} ms after the scans stopped"
+        autopilot.scans_paused.clear()
+        t_back = autopilot.boot_ms()
+        wait_mode(AUTO, t_back)
+        assert t_auto < t_blind < t_hold < t_back
+    finally:
+        comp.stop()
+        th.join(timeout=20)
+        link.close()
+    assert result.get("rc") == 0
