@@ -53,6 +53,7 @@ class FakeAutopilot(MiniAutopilot):
         self.scan_fields = {}
         self.lat_e7, self.lon_e7 = HOME_LAT_E7, HOME_LON_E7
         self.last_telemetry_mono = None
+        self.scan_changes: list = []      # (monotonic s, readings) when a new scan first went out
         self.received: list = []          # (monotonic s, message) from the companion
         self.uploads: list = []           # (monotonic s of MISSION_COUNT, [items]) completed
         self._count_mono = None
@@ -122,6 +123,8 @@ class FakeAutopilot(MiniAutopilot):
                                  f["max_distance"], f["increment_f"], f["angle_offset"],
                                  f["frame"])
         self.last_telemetry_mono = time.monotonic()
+        if not self.scan_changes or self.scan_changes[-1][1] != tuple(self.distances_cm):
+            self.scan_changes.append((self.last_telemetry_mono, tuple(self.distances_cm)))
 
     def _slow(self) -> None:
         m = self.conn.mav
