@@ -82,7 +82,8 @@ class WorldConfig:
     l_max: float = 2.0
     l_occupied: float = 0.5
     decay_s: float = 30.0
-    arc_max_m: float = 6.0
+    arc_max_m: float = 9.0
+    arc_half_width_m: float = 0.1
     cluster_gap_m: float = 0.5
     cluster_max_span_m: float = 1.5
     track_gate_m: float = 0.8
@@ -148,7 +149,7 @@ _RANGES = {
     "world.l_hit": (0.0, 10, False), "world.l_miss": (-10, 0.0, True),
     "world.l_min": (-50, 0.0, True), "world.l_max": (0.0, 50, False),
     "world.l_occupied": (-50, 50, True), "world.decay_s": (0.1, 1e6, True),
-    "world.arc_max_m": (0.0, 100, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
+    "world.arc_max_m": (0.0, 100, True), "world.arc_half_width_m": (0.0, 10, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
     "world.track_gate_m": (0.01, 10, True), "world.track_timeout_s": (0.05, 60, True),
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
     "world.mover_clear_m": (0.0, 10, True), "world.min_valid_fraction": (0.0, 1.0, True),

@@ -10,7 +10,9 @@ nothing rather than a stale route: it holds (no route) instead of driving blind.
 
 Each cycle:
 1. fail-safes: telemetry older than `telemetry_max_age_s` or no range scan for
-   `lidar_max_age_s` -> HOLD and a STATUSTEXT naming the reason; resumes when fresh again.
+   `lidar_max_age_s` (a scan with data in fewer than `world.min_valid_fraction` of its
+   sectors does not count: the rover is blind) -> HOLD and a STATUSTEXT naming the reason;
+   resumes (re-upload, AUTO) when fresh again.
 2. goal reached (within `goal_tolerance_m`) -> HOLD, exit 0.
 3. `FusedPlanner.update` on the current world (the inflated grid is handed over every
    `grid_update_period_s`, or at once when the route in use is blocked).

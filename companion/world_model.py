@@ -329,8 +329,8 @@ class WorldModel:
         self.version += 1
 
     def _arc_hits(self, scan: Scan, hx, hy, px: float, py: float):
-        """Hit points plus, for readings within `arc_max_m`, the whole arc of the sector's
-        wedge at the reading (the reading is the minimum over the wedge, so something lies on
+        """Hit points plus, for readings within `arc_max_m`, the arc of the sector's wedge at
+        the reading (at most `arc_half_width_m` either side of its centre line) (the reading is the minimum over the wedge, so something lies on
         that arc): one point per 5 deg sector would leave holes in a wall that a planner
         squeezes through. An arc covers only its own wedge, so it never closes a gap that a
         neighbouring sector sees through. Farther readings keep the centre point only."""
@@ -341,8 +341,11 @@ class WorldModel:
         if not near.any():
             return hx, hy
         ang, rng = ang[near], rng[near]
-        n = int(np.ceil(2 * scan.half_width_rad * rng.max() / (self.res * 0.5))) + 1
-        f = np.linspace(-1.0, 1.0, n)[None, :] * scan.half_width_rad * 0.98
+        # at most arc_half_width_m either side of the centre line: a full far wedge would
+        # swallow the budget gaps (2 r + 0.5 m) seen from a few metres away
+        half = np.minimum(scan.half_width_rad * 0.98, self.cfg.arc_half_width_m / rng)
+        n = int(np.ceil(2 * self.cfg.arc_half_width_m / (self.res * 0.5))) + 1
+        f = np.linspace(-1.0, 1.0, n)[None, :] * half[:, None]
         a = ang[:, None] + f
         x = px + rng[:, None] * np.cos(a)
         y = py + rng[:, None] * np.sin(a)

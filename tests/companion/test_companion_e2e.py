@@ -49,7 +49,7 @@ def test_lossy_slow_link_still_arrives():
 
 def test_reboot_resyncs_and_arrives():
     o = run_closed_loop("paper-fig14", use_map=True, speedup=SPEEDUP, timeout_s=240,
-                        sim_args=["--reboot-at-s", "8"])
+                        sim_args=["--reboot-at-s", "30"])
     assert_arrived(o)
     assert "re-synchronising" in o.companion_log
     assert re.search(r"uploaded \d+ waypoints \(autopilot re-sync\)", o.companion_log)
