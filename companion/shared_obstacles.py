@@ -137,3 +137,95 @@ def obstacles_from_grid(occupied, resolution_m: float, origin_m, seen_unix_s: fl
     order = order[:max(0, int(max_count))]
     return [{"x_m": float(cx[i]), "y_m": float(cy[i]), "radius_m": float(radius[i]),
              "seen_unix_s": float(seen_unix_s)} for i in order]
+
+
+def circles_mask(circles, xs_m, ys_m, inflate_m: float = 0.0) -> "np.ndarray":
+    """Bool mask [row, col] of cell centres (xs_m per column, ys_m per row, ENU) lying within
+    `inflate_m` of any circle (x_m, y_m, radius_m)."""
+    import numpy as np
+
+    xs = np.asarray(xs_m, dtype=float)
+    ys = np.asarray(ys_m, dtype=float)
+    mask = np.zeros((ys.size, xs.size), dtype=bool)
+    if xs.size == 0 or ys.size == 0:
+        return mask
+    res_x = float(xs[1] - xs[0]) if xs.size > 1 else 1.0
+    res_y = float(ys[1] - ys[0]) if ys.size > 1 else 1.0
+    for x, y, r in circles:
+        reach = float(r) + float(inflate_m)
+        c0 = max(0, int(np.floor((x - reach - xs[0]) / res_x)))
+        c1 = min(xs.size, int(np.ceil((x + reach - xs[0]) / res_x)) + 1)
+        r0 = max(0, int(np.floor((y - reach - ys[0]) / res_y)))
+        r1 = min(ys.size, int(np.ceil((y + reach - ys[0]) / res_y)) + 1)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        d = np.hypot(xs[None, c0:c1] - x, ys[r0:r1, None] - y)
+        mask[r0:r1, c0:c1] |= d <= reach
+    return mask
+
+
+class FleetObstacles:
+    """Glue between a ZenohBus and the companion's loop: shares what we see, merges the rest.
+
+    `share(...)` publishes our occupied cells (as covering circles, nearest first) and our
+    tracked movers, at most every `share_period_s` (wall clock). Other rovers' payloads are
+    merged on zenoh's thread into a `SharedObstacles` (lock-protected); `mask(...)` gives the
+    cells they block, for the planning grid. Peer obstacles within `self_clear_m` of our own
+    position are ignored: they are most likely this rover, seen by the other one.
+    """
+
+    def __init__(self, bus, our_sysid: int, *, max_age_s: float = 30.0,
+                 share_period_s: float = 1.0, self_clear_m: float = 1.0,
+                 clock=None) -> None:
+        import threading
+        import time
+
+        self._clock = clock or time.time
+        self._monotonic = time.monotonic
+        self._lock = threading.Lock()
+        self.shared = SharedObstacles(our_sysid, None, max_age_s=max_age_s)
+        self.share_period_s = float(share_period_s)
+        self.self_clear_m = float(self_clear_m)
+        self._last_share = -math.inf
+        self._bus = bus
+        self.received = 0
+        bus.on_peer_obstacles(self._on_payload)
+
+    def set_home(self, lat_deg: float, lon_deg: float, alt_m: float = 0.0) -> None:
+        """Our ENU origin; peer obstacles are converted around it."""
+        with self._lock:
+            self.shared.set_home((float(lat_deg), float(lon_deg), float(alt_m)))
+
+    def _on_payload(self, payload: dict) -> None:
+        with self._lock:
+            self.shared.ingest(payload, self._clock())
+            self.received += 1
+
+    def circles(self, near_m=None) -> list[tuple[float, float, float]]:
+        """Fresh peer obstacles (x_m, y_m, radius_m) in our ENU frame, minus any on us."""
+        with self._lock:
+            out = self.shared.circles(self._clock())
+        if near_m is None:
+            return out
+        px, py = float(near_m[0]), float(near_m[1])
+        return [c for c in out if math.hypot(c[0] - px, c[1] - py) > c[2] + self.self_clear_m]
+
+    def mask(self, xs_m, ys_m, inflate_m: float, near_m=None):
+        """Cells (centres xs_m, ys_m) within `inflate_m` of a fresh peer obstacle."""
+        return circles_mask(self.circles(near_m), xs_m, ys_m, inflate_m)
+
+    def share(self, occupied, resolution_m: float, origin_m, near_m=None, movers=(),
+              max_count: int = 512) -> bool:
+        """Publish our obstacles if `share_period_s` has passed; returns True when sent.
+
+        `movers`: extra circles {"x_m", "y_m", "radius_m"[, "vx_mps", "vy_mps"]}.
+        """
+        now_mono = self._monotonic()
+        if now_mono - self._last_share < self.share_period_s:
+            return False
+        self._last_share = now_mono
+        now = self._clock()
+        obs = [dict(m, seen_unix_s=now) for m in movers]
+        obs += obstacles_from_grid(occupied, resolution_m, origin_m, now, near_m=near_m,
+                                   max_count=max(0, max_count - len(obs)))
+        return bool(self._bus.publish_obstacles({"obstacles": obs}))

@@ -204,3 +204,30 @@ def test_map_burst_to_a_slow_subscriber_loses_nothing(bus_and_peer):
         bus.publish_map(grid, float(i))
     wait_until(lambda: 119.0 in seen, timeout_s=30.0, what="the last of 120 maps")
     assert [s for s in seen if s >= 0.0] == [float(i) for i in range(120)]
+
+
+def test_fleet_obstacles_share_and_merge(endpoint):
+    from companion.shared_obstacles import FleetObstacles
+
+    with ZenohBus(1, listen=[endpoint], home_latlon=HOME) as bus1, \
+         ZenohBus(2, connect=[endpoint], home_latlon=HOME) as bus2:
+        fleet1 = FleetObstacles(bus1, 1)
+        fleet1.set_home(*HOME)
+        fleet2 = FleetObstacles(bus2, 2, share_period_s=0.0)
+        occ = np.zeros((20, 20), bool)
+        occ[10, 15] = True                      # a cell centred on (15.5, 10.5) at 1 m
+        occ[2, 2] = True                        # (2.5, 2.5): where rover 1 stands
+
+        def shared():
+            fleet2.share(occ, 1.0, (0.0, 0.0), movers=[{"x_m": 8.5, "y_m": 8.5, "radius_m": 0.3}])
+            return len(fleet1.circles()) == 3
+        wait_until(shared, what="rover 2's obstacles merged at rover 1")
+        centres = sorted((round(x, 2), round(y, 2)) for x, y, _ in fleet1.circles())
+        assert centres == [(2.5, 2.5), (8.5, 8.5), (15.5, 10.5)]
+        # the one on rover 1 itself is dropped; the mask blocks the others' cells
+        near = fleet1.circles(near_m=(2.4, 2.6))
+        assert sorted(round(c[0], 1) for c in near) == [8.5, 15.5]
+        xs = ys = np.arange(20) + 0.5
+        mask = fleet1.mask(xs, ys, inflate_m=0.3, near_m=(2.4, 2.6))
+        assert mask[10, 15] and mask[8, 8] and not mask[2, 2]
+        assert not fleet2.circles()              # rover 2 ignores its own payloads

@@ -198,3 +198,16 @@ def test_obstacles_from_grid_single_cell_and_nearest_first():
     out = obstacles_from_grid(occ, 1.0, (0.0, 0.0), 1.0, near_m=(9.0, 9.0), max_count=1)
     assert out == [{"x_m": 9.5, "y_m": 9.5, "radius_m": pytest.approx(math.sqrt(0.5)),
                     "seen_unix_s": 1.0}]
+
+
+def test_circles_mask():
+    from companion.shared_obstacles import circles_mask
+
+    xs = np.arange(10) + 0.5       # 1 m cells, 0..10 m
+    ys = np.arange(6) + 0.5
+    m = circles_mask([(5.0, 3.0, 1.0)], xs, ys, inflate_m=0.0)
+    assert m.shape == (6, 10)
+    assert set(zip(*np.nonzero(m))) == {(2, 4), (2, 5), (3, 4), (3, 5)}   # centres within 1 m
+    grown = circles_mask([(5.0, 3.0, 1.0)], xs, ys, inflate_m=1.0)
+    assert grown.sum() > m.sum() and grown[3, 6] and not grown[3, 8]
+    assert not circles_mask([(50.0, 3.0, 1.0)], xs, ys).any()
