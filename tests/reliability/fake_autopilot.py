@@ -214,10 +214,13 @@ class CompanionProc:
     def __init__(self, ap: FakeAutopilot, args, zenoh: bool, tmp: Path):
         self.tmp = tmp
         self.err_path = tmp / "companion.err"
-        self.zenoh_ep = f"tcp/127.0.0.1:{free_port()}" if zenoh else None
+        self.zenoh_ep = f"tcp/127.0.0.1:{free_port()}" if zenoh is True else None
         argv = [sys.executable, "-m", "rover_planner", "companion",
                 "--mavlink", f"tcp:127.0.0.1:{ap.port}", "--log-level", "INFO", *args]
-        argv += ["--zenoh-listen", self.zenoh_ep] if zenoh else ["--no-zenoh"]
+        if zenoh is True:
+            argv += ["--zenoh-listen", self.zenoh_ep]
+        elif not zenoh:
+            argv += ["--no-zenoh"]
         self._err = open(self.err_path, "w")
         self.p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=self._err,
                                   env=dict(os.environ, PYTHONUNBUFFERED="1"))
@@ -287,13 +290,17 @@ class CompanionProc:
 
 @contextlib.contextmanager
 def run_companion(ap: FakeAutopilot, *args, zenoh: bool = False):
-    """The companion process against `ap` (started here, stopped on exit with `ap` too)."""
+    """The companion process against `ap` (started here, stopped on exit with `ap` too).
+
+    `zenoh`: False = --no-zenoh; True = listen on a free loopback port and follow its
+    planner/ keys; "default" = no zenoh flag at all (the companion's own defaults).
+    """
     tmp = Path(tempfile.mkdtemp(prefix="rp-rel-"))
     ap.start()
     comp = None
     try:
         comp = CompanionProc(ap, [str(a) for a in args], zenoh, tmp)
-        if zenoh:
+        if zenoh is True:
             comp.open_zenoh()
         yield comp
     finally:
