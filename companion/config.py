@@ -66,6 +66,8 @@ class MissionConfig:
     first_wp_min_m: float = 0.4
     horizon_m: float = 12.0
     max_items: int = 30
+    min_prefix_m: float = 1.5       # a blocked route's clear beginning is uploaded when this long
+    blocked_standoff_m: float = 1.0  # ... stopping this far before the blockage
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,8 @@ _RANGES = {
     "mission.item_timeout_s": (0.05, 30, True), "mission.retries": (0, 50, True),
     "mission.simplify_tol_m": (0.0, 1.0, True), "mission.max_spacing_m": (0.1, 100, True),
     "mission.first_wp_min_m": (0.0, 5.0, True), "mission.turn_spacing_m": (0.05, 100, True), "mission.horizon_m": (1.0, 10000, True),
-    "mission.max_items": (2, 10000, True),
+    "mission.max_items": (2, 10000, True), "mission.min_prefix_m": (0.1, 1000, True),
+    "mission.blocked_standoff_m": (0.0, 100, True),
     "world.resolution_m": (0.01, 2.0, True), "world.pad_m": (0.0, 1000, True),
     "world.rover_radius_m": (0.01, 10, True), "world.margin_m": (0.0, 5, True),
     "world.l_hit": (0.0, 10, False), "world.l_miss": (-10, 0.0, True),

@@ -126,6 +126,7 @@ class Companion:
         self._no_route_since: float | None = None
         self._blocked_since: float | None = None
         self._last_grid_s = -math.inf
+        self._last_forced_replan_s = -math.inf
         self._grid_version = -1
         self._pending_scan = None
         self._engaged = False
@@ -491,19 +492,28 @@ class Companion:
         if len(wps) == 0:
             return None
         check = np.vstack([[pose.x_m, pose.y_m], wps])
+        truncated = False
         if not world.route_is_clear(check, skip_m=world.res * 2):
-            # never upload a route known to be blocked; keep a clear mission in use, else hold
+            # never upload a route known to be blocked: keep its clear beginning when that is
+            # long enough (the map ahead sharpens as the rover gets closer), else hold
             self.counters["blocked_routes"] += 1
             log.info("route blocked near %s", world.last_block_m)
-            # the planner did not know: make it search again on the grid as it is now
-            self.planner = None
-            if uploaded_blocked or self.uploaded_m is None or self.holding_reason:
-                return self._no_route(now, "route blocked")
-            return None
+            if now - self._last_forced_replan_s >= 1.0:
+                # the planner did not know: make it search again on the grid as it is now
+                self._last_forced_replan_s = now
+                self.planner = None
+            clear_m = self._clear_prefix_m(check)
+            if clear_m - mc.blocked_standoff_m < mc.min_prefix_m:
+                if uploaded_blocked or self.uploaded_m is None or self.holding_reason:
+                    return self._no_route(now, "route blocked")
+                return None
+            wps = routing.truncate(check, clear_m - mc.blocked_standoff_m)[1:]
+            truncated = True
         self._no_route_since = None
         self._blocked_since = None
-        to_goal = math.hypot(wps[-1][0] - self.goal_m[0], wps[-1][1] - self.goal_m[1]) < world.res or \
-            routing.polyline_length(route_m) <= mc.horizon_m
+        to_goal = not truncated and (
+            math.hypot(wps[-1][0] - self.goal_m[0], wps[-1][1] - self.goal_m[1]) < world.res
+            or routing.polyline_length(route_m) <= mc.horizon_m)
         reason = self._upload_reason(pose, wps, now, uploaded_blocked, route)
         if reason is None:
             if self.holding_reason is None:
@@ -520,6 +530,17 @@ class Companion:
             return None
         self._upload(wps, reason, to_goal)
         return None
+
+    def _clear_prefix_m(self, check) -> float:
+        """Metres of the polyline `check` (rover first) that pass the route check (bisection)."""
+        lo, hi = 0.0, routing.polyline_length(check)
+        for _ in range(8):
+            mid = 0.5 * (lo + hi)
+            if self.world.route_is_clear(routing.truncate(check, mid), skip_m=self.world.res * 2):
+                lo = mid
+            else:
+                hi = mid
+        return lo
 
     def _remaining_mission(self, pose) -> np.ndarray:
         wps = self.uploaded_m
