@@ -22,7 +22,7 @@ class GridMap:
     whether they are blocked was decided when loading).
     """
 
-    __slots__ = ("occupied", "resolution", "origin", "unknown")
+    __slots__ = ("occupied", "resolution", "origin", "unknown", "_contours")
 
     def __init__(self, occupied, resolution: float = 1.0, origin=(0.0, 0.0), unknown=None):
         occ = np.array(occupied, dtype=bool, copy=True)
@@ -46,6 +46,7 @@ class GridMap:
             self.unknown = unk
         else:
             self.unknown = None
+        self._contours: dict[tuple[float, bool], np.ndarray] = {}
 
     # --- shape -------------------------------------------------------------------------
     @property
@@ -85,6 +86,23 @@ class GridMap:
     def cost(self, x: float, y: float) -> float:
         """Traversal cost of the cell holding (x, y): 1.0 when free, inf when blocked or off the map."""
         return 1.0 if self.is_free(x, y) else math.inf
+
+    def contour(self, influence_radius: float = 3.0, interior: bool = True) -> np.ndarray:
+        """The contour height map (paper sec. 2) of this grid, built once per radius and kept.
+
+        The paper builds it in the "parameter adjustment phase" before any search (Fig. 4);
+        the grid is immutable, so every search on it shares one read-only array.
+        `influence_radius` in cells; see `planner.contour.contour_map`.
+        """
+        key = (float(influence_radius), bool(interior))
+        height = self._contours.get(key)
+        if height is None:
+            from planner.contour import contour_map
+
+            height = contour_map(self.occupied, influence_radius, interior=interior)
+            height.setflags(write=False)
+            self._contours[key] = height
+        return height
 
     # --- frames ------------------------------------------------------------------------
     def world_to_cell(self, x_m: float, y_m: float) -> tuple[float, float]:

@@ -34,7 +34,6 @@ from numba import njit
 
 from planner.astar import (HEURISTICS, STOP_POLL_EXPANSIONS, _heuristic, heap_pop, heap_push,
                            neighbour_tables, padded_free, padded_index, padded_values, run_astar, trace_path)
-from planner.contour import contour_map
 from planner.grid import GridMap
 from planner.result import PlanResult
 
@@ -182,7 +181,7 @@ def solve_improved_astar(grid: GridMap, start, goal, *, obstacles=(), seed=None,
     """
     params = _check(params, ImprovedAStarParams)
     # heights inside obstacles never matter here (obstacles are screened out): skip them
-    height = contour_map(grid.occupied, params.influence_radius, interior=False)
+    height = grid.contour(params.influence_radius, interior=False)
     free, wp = padded_free(grid.occupied)
     h_flat = padded_values(height)
     s = padded_index(start[0], start[1], wp)
@@ -232,7 +231,7 @@ def solve_weighted_contour_astar(grid: GridMap, start, goal, *, obstacles=(), se
     `result.length` is the geometric length in cells; `info["cost"]` the weighted cost.
     """
     params = _check(params, WeightedContourParams)
-    height = contour_map(grid.occupied, params.influence_radius, interior=False)
+    height = grid.contour(params.influence_radius, interior=False)
     return run_astar(grid, start, goal, heuristic=params.heuristic, should_stop=should_stop,
                      max_expansions=max_expansions, algorithm="weighted-contour-astar",
                      height=height, weight=params.weight)

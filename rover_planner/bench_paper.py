@@ -146,7 +146,7 @@ def _pct(ratio: float) -> float:
 
 
 def _contour_map_s(scenario_name: str, runs: int) -> float:
-    """Median time (s) of building the contour map improved A* builds on every call."""
+    """Median time (s) of building the contour map (once per map, before the timed searches)."""
     from planner.contour import contour_map
     from planner.improved_astar import ImprovedAStarParams
     from planner.scenarios import SCENARIOS
@@ -172,9 +172,8 @@ def _time_reason(claim: TimeClaim, subj: Measurement, peer: Measurement,
                 f"{peer.computed_median:.0f}) but each cost more ({per_s * 1e6:.2f} us vs "
                 f"{per_p * 1e6:.2f} us per node computed)")
         if contour_s is not None:
-            text += (f"; it builds the contour map (two distance transforms) on every call, "
-                     f"{contour_s * 1e3:.3f} ms here, which alone is "
-                     f"{contour_s / peer.median_s * 100:.0f} % of {claim.peer}'s whole call")
+            text += (f"; its contour map is built once per map ({contour_s * 1e3:.3f} ms "
+                     f"here, not in these times)")
         return text + ("; in the paper's MATLAB timing the node count dominated, compiled "
                        "searches on a 20x20 map are dominated by fixed per-call costs")
     what = "samples" if claim.peer == "rrt" else "neighbour evaluations"

@@ -26,3 +26,16 @@ def test_bad_construction_is_refused():
         GridMap(np.zeros((0, 3)))
     with pytest.raises(ValueError):
         GridMap(np.zeros((2, 2)), resolution=0)
+
+
+def test_contour_is_built_once_and_matches_the_function():
+    from planner.contour import contour_map
+
+    occ = np.zeros((6, 7), dtype=bool)
+    occ[2:4, 3] = True
+    g = GridMap(occ)
+    first = g.contour(2.0, interior=False)
+    assert g.contour(2.0, interior=False) is first
+    assert not first.flags.writeable
+    np.testing.assert_array_equal(first, contour_map(occ, 2.0, interior=False))
+    assert g.contour(3.0, interior=False) is not first
