@@ -18,6 +18,7 @@ import json
 import math
 import os
 import queue
+import random
 import select
 import signal
 import subprocess
@@ -60,9 +61,41 @@ class FakeAutopilot(MiniAutopilot):
         self._inject: queue.Queue = queue.Queue()
         self.injected_frames = 0
         self._lock = threading.Lock()
-        self.conn.write = self._write_all
+        self.loss = 0.0                   # probability of dropping each frame, both ways
+        self._rng = random.Random(5)
+        self.frames_lost = 0
+        self._reboot = threading.Event()
+        self.reboots: list = []           # monotonic s of each reboot
+        self.conn.write = self._lossy_write
 
     # --- output ------------------------------------------------------------------------
+    def _lost(self) -> bool:
+        if self.loss > 0 and self._rng.random() < self.loss:
+            self.frames_lost += 1
+            return True
+        return False
+
+    def _lossy_write(self, buf) -> None:
+        if not self._lost():
+            self._write_all(buf)
+
+    def reboot(self) -> None:
+        """Reboot as ArduPilot does: the link drops, time_boot_ms restarts from 0, the mode is
+        the initial one (HOLD), disarmed; the stored mission survives (it is in EEPROM)."""
+        self._reboot.set()
+
+    def _do_reboot(self) -> None:
+        port = self.conn.port
+        if port is not None:
+            port.close()
+            self.conn.port = None
+            self.conn.fd = self.conn.listen.fileno()
+        self.t0 = time.monotonic()
+        self.mode = 4
+        self._upload = None
+        self.reboots.append(self.t0)
+        self._reboot.clear()
+
     def _write_all(self, buf) -> None:
         port = self.conn.port
         if port is None:
@@ -138,6 +171,8 @@ class FakeAutopilot(MiniAutopilot):
         next_fast = next_slow = 0.0
         while not self.stop_flag.is_set():
             now = time.monotonic()
+            if self._reboot.is_set():
+                self._do_reboot()
             try:
                 if self.conn.port is not None:
                     if now >= next_slow and self.heartbeat_on.is_set():
@@ -156,6 +191,8 @@ class FakeAutopilot(MiniAutopilot):
 
     # --- input -------------------------------------------------------------------------
     def handle(self, msg):
+        if self._lost():
+            return
         t = msg.get_type()
         now = time.monotonic()
         with self._lock:
