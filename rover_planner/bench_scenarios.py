@@ -85,7 +85,8 @@ def run_scenario(sc: Scenario, speedup: float, workdir: Path) -> dict:
                                         "sim_time_s", "path_length_m", "mover_contacts")})
     row.update({k: figures[k] for k in ("companion_exit_code", "missions_uploaded",
                                         "mission_upload_failures", "replans", "wall_time_s",
-                                        "cycle_median_s", "cycle_p95_s")})
+                                        "cycle_median_s", "cycle_p95_s",
+                                        "collisions_by_kind")})
     if rc is None:
         outcome = "timeout"
     elif rc == 0 and sim.get("reached_goal"):
@@ -115,6 +116,14 @@ def _f(v, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _collisions(r: dict) -> str:
+    n = r.get("collisions")
+    kinds = r.get("collisions_by_kind") or {}
+    if not n:
+        return _f(n, "d")
+    return f"{n} ({kinds.get('mover', 0)} mover, {kinds.get('static', 0)} static)"
+
+
 def totals(rows: list[dict]) -> dict:
     """The suite's totals: reached on reachable worlds, unreachable reported, collisions."""
     reach = [r for r in rows if r["reachable"]]
@@ -126,6 +135,10 @@ def totals(rows: list[dict]) -> dict:
             "unreachable": len(unre),
             "unreachable_reported": sum(1 for r in unre if r.get("outcome") == "unreachable"),
             "collisions": sum(int(r.get("collisions") or 0) for r in rows),
+            "collisions_mover": sum((r.get("collisions_by_kind") or {}).get("mover", 0)
+                                    for r in rows),
+            "collisions_static": sum((r.get("collisions_by_kind") or {}).get("static", 0)
+                                     for r in rows),
             "failed": [r["name"] for r in rows if not r["ok"]]}
 
 
@@ -164,7 +177,7 @@ def run(args) -> int:
     table = []
     for r in rows:
         table.append([r["name"], r["kind"], "yes" if r["reachable"] else "no", r["outcome"],
-                      _f(r.get("collisions"), "d"), _f(r.get("min_clearance_m"), ".2f"),
+                      _collisions(r), _f(r.get("min_clearance_m"), ".2f"),
                       _f(r.get("sim_time_s"), ".1f"), _f(r.get("path_length_m"), ".1f"),
                       _f(r.get("missions_uploaded"), "d"), _f(r.get("replans"), "d"),
                       _f(r.get("wall_time_s"), ".1f"), "ok" if r["ok"] else "FAIL"])
@@ -177,7 +190,8 @@ def run(args) -> int:
          "sim s", "path m", "missions", "replans", "wall s", "pass"], table, console=out)
     out.print(f"reached {tot['reached']}/{tot['reachable']} reachable "
               f"({tot['reached_pct']}%), unreachable reported {tot['unreachable_reported']}/"
-              f"{tot['unreachable']}, collisions {tot['collisions']}"
+              f"{tot['unreachable']}, collisions {tot['collisions']} ({tot['collisions_mover']} "
+              f"with movers, {tot['collisions_static']} static)"
               + (f"; failed: {', '.join(tot['failed'])} (logs in {logs})" if tot["failed"]
                  else ""), highlight=False)
     if not tot["failed"]:

@@ -61,7 +61,8 @@ def run(args) -> int:
     """Run the soak; 0 when it passed (see the module docstring), 1 otherwise."""
     from rich.console import Console
 
-    from rover_planner.closedloop import ClosedLoop, LoopSpec, rss_bytes, warm_up_planner
+    from rover_planner.closedloop import (ClosedLoop, LoopSpec, collision_kinds, rss_bytes,
+                                          warm_up_planner)
     from sitl_mock.world import load_world
 
     minutes = args.minutes or DEFAULT_MINUTES
@@ -140,7 +141,9 @@ def run(args) -> int:
            "legs_timeout": n["timeout"] + n["companion exited"],
            "missions_uploaded": counters.get("uploads"),
            "mission_upload_failures": counters.get("upload_failures"),
-           "collisions": sim.get("collisions"), "mover_contacts": sim.get("mover_contacts"),
+           "collisions": sim.get("collisions"),
+           "collisions_with_movers": collision_kinds(workdir / "sim.log")["mover"],
+           "mover_contacts": sim.get("mover_contacts"),
            "min_clearance_m": sim.get("min_clearance_m"), "sim_time_s": sim.get("sim_time_s"),
            "path_length_m": sim.get("path_length_m"), "companion_exit_code": companion_rc,
            **growth, "rss_samples_mb": [[round(t, 1), round(m, 2)] for t, m in rss[::6]]}

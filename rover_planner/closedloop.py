@@ -486,6 +486,7 @@ class ClosedLoop:
             "cycle_median_s": round(float(np.median(cycles)), 5) if cycles.size else None,
             "cycle_p95_s": round(float(np.percentile(cycles, 95)), 5) if cycles.size else None,
             "speedup": self.spec.speedup,
+            "collisions_by_kind": collision_kinds(self.workdir / "sim.log"),
         }
 
 
@@ -524,6 +525,24 @@ def warm_up_planner() -> float:
         if k == 3:
             planner.set_grid(grid)
     return time.perf_counter() - t0
+
+
+def collision_kinds(sim_log: Path) -> dict[str, int]:
+    """Collisions by what was hit, read from the sim's log lines (`collision N: mover ...` /
+    `collision N: static obstacle or border ...`): {"mover": n, "static": n}."""
+    out = {"mover": 0, "static": 0}
+    try:
+        text = Path(sim_log).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return out
+    for line in text.splitlines():
+        if "collision" in line:
+            tail = line.split("collision", 1)[1]
+            if ": mover" in tail:
+                out["mover"] += 1
+            elif ": static" in tail:
+                out["static"] += 1
+    return out
 
 
 def rss_bytes(pid: int) -> int | None:

@@ -14,7 +14,7 @@ import pytest
 
 from rover_planner.bench_scenarios import scenarios, totals
 from rover_planner.bench_soak import rss_growth
-from rover_planner.closedloop import Child, ClosedLoopError
+from rover_planner.closedloop import Child, ClosedLoopError, collision_kinds
 from rover_planner.demo import ascii_map
 from rover_planner.rundraw import draw_run
 from sitl_mock.world import StaticWorld, load_world, parse_world
@@ -199,3 +199,14 @@ def test_totals_count_outcomes():
     assert (t["reached"], t["reachable"], t["reached_pct"]) == (1, 2, 50.0)
     assert (t["unreachable_reported"], t["unreachable"]) == (1, 1)
     assert t["collisions"] == 1 and t["failed"] == ["b"]
+
+
+def test_collision_kinds_from_sim_log(tmp_path):
+    log = tmp_path / "sim.log"
+    log.write_text(
+        "2026 WARNING sitl_mock.scene: collision 1: mover 5 at (4.46, 5.42), rover at (4.06, 5.00)\n"
+        "2026 WARNING sitl_mock.scene: collision 2: static obstacle or border at (8.2, 7.2)\n"
+        "2026 WARNING sitl_mock.scene: collision 3: mover 1 at (1.0, 1.0), rover at (1.5, 1.0)\n"
+        "2026 INFO sitl_mock.sim: mission received, 4 items\n")
+    assert collision_kinds(log) == {"mover": 2, "static": 1}
+    assert collision_kinds(tmp_path / "missing.log") == {"mover": 0, "static": 0}
