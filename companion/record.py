@@ -2,7 +2,7 @@
 
 Every line is one JSON object with `"schema": 1` and a `"kind"`:
 - `start`: `home` {lat_deg, lon_deg, alt_m}, `goal` {x_m, y_m} or null, `sysid`, `time_unix_s`;
-- `sample` (1 Hz of autopilot time): `t_s` (autopilot seconds), `time_unix_s`, `x_m`, `y_m`,
+- `sample` (one per second of autopilot time, at the first replanning cycle after it is due): `t_s` (autopilot seconds), `time_unix_s`, `x_m`, `y_m`,
   `yaw_rad` (ENU around home), `mode`, `armed`, `holding` (reason or null), `goal`,
   `route` [[x_m, y_m], ...] (waypoints of the mission in use), `obstacles` [[x_m, y_m,
   radius_m], ...] (tracked moving obstacles);
@@ -75,8 +75,7 @@ class FlightRecorder:
             return False
         if not self._started:
             self._start(comp)
-        self._next_s = now + self.period_s if now - self._next_s > self.period_s \
-            else self._next_s + self.period_s
+        self._next_s = now + self.period_s   # at most one sample per period, never bunched
         pose = comp.telemetry.pose()
         movers = comp.world.movers() if comp.world is not None else []
         route = [] if comp.uploaded_m is None else np.round(
