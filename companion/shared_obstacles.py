@@ -12,9 +12,12 @@ it is still there).
 from __future__ import annotations
 
 import math
+import logging
 from dataclasses import dataclass
 
 from companion.bus_payloads import latlon_to_enu
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -108,7 +111,8 @@ def obstacles_from_grid(occupied, resolution_m: float, origin_m, seen_unix_s: fl
     The grid (`occupied[row, col]`, cell centre = origin_m + (index + 0.5) * resolution_m,
     ENU) is cut into square blocks of about `cluster_m`; each block holding occupied cells
     becomes one circle around them (centre = their mean, radius = farthest cell centre +
-    half a cell diagonal), so the circles cover every occupied cell. At most `max_count`
+    half a cell diagonal, and at least half the block's side, so that the circles of
+    neighbouring blocks touch), so the circles cover every occupied cell. At most `max_count`
     circles, nearest `near_m` (x_m, y_m) first when given. Returns
     [{"x_m", "y_m", "radius_m", "seen_unix_s"}].
     """
@@ -131,6 +135,9 @@ def obstacles_from_grid(occupied, resolution_m: float, origin_m, seen_unix_s: fl
     radius = np.zeros(ids.size)
     np.maximum.at(radius, inverse, dist)
     radius += res * math.sqrt(0.5)
+    # at least half a block: lidar hits on a wall are sparse, and circles of neighbouring
+    # blocks must touch for the wall to stay closed in another rover's map
+    radius = np.maximum(radius, 0.5 * k * res)
     order = np.arange(ids.size)
     if near_m is not None:
         order = np.argsort(np.hypot(cx - float(near_m[0]), cy - float(near_m[1])), kind="stable")
@@ -189,6 +196,7 @@ class FleetObstacles:
         self._last_share = -math.inf
         self._bus = bus
         self.received = 0
+        self._sources: set[int] = set()
         bus.on_peer_obstacles(self._on_payload)
 
     def set_home(self, lat_deg: float, lon_deg: float, alt_m: float = 0.0) -> None:
@@ -198,8 +206,13 @@ class FleetObstacles:
 
     def _on_payload(self, payload: dict) -> None:
         with self._lock:
-            self.shared.ingest(payload, self._clock())
+            kept = self.shared.ingest(payload, self._clock())
             self.received += 1
+            first = payload["sysid"] not in self._sources
+            self._sources.add(payload["sysid"])
+        if first:
+            log.info("obstacles from rover %s: %d kept of %d (home %s)", payload["sysid"], kept,
+                     len(payload.get("obstacles", ())), self.shared.home_latlon)
 
     def circles(self, near_m=None) -> list[tuple[float, float, float]]:
         """Fresh peer obstacles (x_m, y_m, radius_m) in our ENU frame, minus any on us."""
