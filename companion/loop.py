@@ -92,8 +92,9 @@ def make_planner(grid: GridMap, goal_cells, cfg: Config):
     # keeps the contour map's preference for open space at A*'s cost: on the 400 x 240 corridor
     # grid it plans in ~20 ms where the paper's greedy improved A* took ~0.9 s, and the loop
     # replans globally whenever a new wall blocks the path.
+    # movers are avoided where they will be over the next 1.5 s, not only where they are
     params = {"robot_radius_cells": margin_cells, "inflation_cells": margin_cells,
-              "global_algorithm": "weighted-contour-astar"}
+              "global_algorithm": "weighted-contour-astar", "predict_s": 1.5}
     params.update(cfg.planner)
     return FusedPlanner(grid, goal_cells, FusedParams(**params))
 
@@ -481,7 +482,13 @@ class Companion:
             self.counters["no_route_cycles"] += 1
             log.info("no route: %s %s", route.reason if route else "error",
                      route.info if route else "")
-            return self._no_route(now, route.reason if route is not None else "planning error")
+            reason = route.reason if route is not None else "planning error"
+            if route is not None and "goal" in str(route.info.get("why", "")):
+                # the goal cell is blocked: for good only when the static layers block it
+                # (map, fence); a mover standing on it will leave
+                if not world.static_blocked_m(*self.goal_m):
+                    reason = "goal occupied for now"
+            return self._no_route(now, reason)
         self.route_stamp_s = route.stamp_s
         route_m = g0.cells_to_world(route.points)
         mc = self.cfg.mission

@@ -559,6 +559,14 @@ class WorldModel:
             return True
         return bool(self.occupied()[int(j), int(i)])
 
+    def static_blocked_m(self, x_m: float, y_m: float) -> bool:
+        """True when the ENU point lies within the rover radius of the static layers (prior map,
+        fence) or off the grid."""
+        i, j = self._cells_of(x_m, y_m)
+        if not (0 <= i < self.shape[1] and 0 <= j < self.shape[0]):
+            return True
+        return bool(self._static_hard[int(j), int(i)])
+
     def contains_m(self, x_m: float, y_m: float) -> bool:
         """True when the ENU point lies on the grid."""
         i, j = self._cells_of(x_m, y_m)
