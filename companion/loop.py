@@ -49,6 +49,7 @@ from companion.geodesy import Home, enu_to_geodetic, geodetic_to_enu
 from companion.link import CommandFailed, Link, LinkError
 from companion.mission import MissionClient, MissionError, items_to_enu, waypoint_items
 from companion.mission_files import mission_crc32
+from companion.shared_obstacles import FleetObstacles
 from companion.telemetry import Telemetry
 from companion.world_model import WorldModel
 from planner.errors import PlanningError
@@ -146,6 +147,13 @@ class Companion:
         self.on_cycle: list = []
         self.last_items = None
         link.on("OBSTACLE_DISTANCE", self._on_scan)
+        # fleet (issue 7): share what we see over the bus, plan around what other rovers saw
+        self.fleet: FleetObstacles | None = None
+        if bus is not None:
+            try:
+                self.fleet = FleetObstacles(bus, bus.sysid)
+            except Exception:  # the bus is optional; never let it stop the rover
+                log.exception("fleet obstacle sharing unavailable")
         if bus is not None:
             try:
                 bus.on_goal(lambda g: self._goal_queue.put((g.x_m, g.y_m)))
@@ -209,6 +217,8 @@ class Companion:
         if self.bus is not None:
             try:
                 self.bus.set_home(home.lat_deg, home.lon_deg, home.alt_m)
+                if self.fleet is not None:
+                    self.fleet.set_home(home.lat_deg, home.lon_deg, home.alt_m)
             except Exception:
                 log.exception("bus set_home failed")
         fence = None
@@ -312,11 +322,13 @@ class Companion:
             return
         try:
             self.bus.publish_state(self.state())
-            if self.world is not None:
-                movers = self.world.movers()
-                self.bus.publish_obstacles({"obstacles": [
-                    {"x_m": t.x_m, "y_m": t.y_m, "radius_m": t.r_m, "seen_unix_s": time.time()}
-                    for t in movers]})
+            if self.world is not None and self.fleet is not None:
+                pose = self.telemetry.pose()
+                self.fleet.share(self.world.occupied(), self.world.res, self.world.origin,
+                                 near_m=(pose.x_m, pose.y_m) if pose else None,
+                                 movers=[{"x_m": t.x_m, "y_m": t.y_m, "radius_m": t.r_m,
+                                          "vx_mps": t.vx_mps, "vy_mps": t.vy_mps}
+                                         for t in self.world.movers()])
                 self.bus.publish_map(GridMap(self.world.occupied(), self.world.res,
                                              self.world.origin), self.link.clock.now_s())
         except Exception:
@@ -446,7 +458,13 @@ class Companion:
 
     def _planning_inputs(self):
         world = self.world
-        grid = GridMap(world.hard_grid(), world.res, world.origin)
+        hard = world.hard_grid()
+        if self.fleet is not None:   # obstacles other rovers have seen, grown by our radius
+            pose = self.telemetry.pose()
+            hard = hard | self.fleet.mask(world.xs_m, world.ys_m,
+                                          world.cfg.rover_radius_m + world.cfg.margin_m,
+                                          near_m=(pose.x_m, pose.y_m) if pose else None)
+        grid = GridMap(hard, world.res, world.origin)
         goal_cell = grid.cell_of(*grid.world_to_cell(*self.goal_m))
         return grid, goal_cell
 

@@ -1,0 +1,129 @@
+"""Shared obstacle map, closed loop: rover B routes around a wall only rover A has seen.
+
+Two sims of the same site and two companions, clients of one router, all real processes on
+loopback. A is parked beside the wall; B starts 17 m from it (lidar range 12 m) and drives
+past it: B's route must avoid the wall while B cannot have seen it itself.
+"""
+
+import json
+import math
+
+import pytest
+
+from companion.zenoh_config import open_session
+
+from zenoh_helpers import (Collector, Proc, companion_proc as _companion, free_port,
+                           rover_planner, sim_proc, wait_until)
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.e2e, pytest.mark.slow]
+
+
+SITE = """
+[world]
+size_m = [40.0, 24.0]
+resolution_m = 0.25
+[home]
+lat_deg = -35.363262
+lon_deg = 149.165237
+alt_m = 584.0
+[rover]
+x_m = {x_m}
+y_m = {y_m}
+yaw_deg = {yaw_deg}
+radius_m = 0.3
+max_speed_mps = 2.0
+[goal]
+x_m = 36.0
+y_m = 12.0
+tolerance_m = 0.75
+[[obstacle]]
+kind = "box"
+x_m = 20.0
+y_m = 12.0
+width_m = 1.0
+height_m = 6.0
+"""
+BOX = (19.5, 9.0, 20.5, 15.0)      # x0, y0, x1, y1 of the wall both sims hold
+LIDAR_RANGE_M = 12.0
+
+
+def _dist_to_box(x, y):
+    dx = max(BOX[0] - x, 0.0, x - BOX[2])
+    dy = max(BOX[1] - y, 0.0, y - BOX[3])
+    return math.hypot(dx, dy)
+
+
+def _route_clear_of_box(points, clearance_m):
+    for (xa, ya), (xb, yb) in zip(points, points[1:]):
+        n = max(1, int(math.hypot(xb - xa, yb - ya) / 0.05))
+        for k in range(n + 1):
+            t = k / n
+            d = _dist_to_box(xa + t * (xb - xa), ya + t * (yb - ya))
+            if d == 0.0 or d < clearance_m:
+                return False
+    return True
+
+
+def test_rover_b_avoids_a_wall_only_rover_a_has_seen(tmp_path):
+    """A (parked beside the wall) shares it; B, 17 m away (lidar 12 m), routes around it."""
+    # the straight route B would take without A's help runs through the wall
+    assert not _route_clear_of_box([(2.0, 12.0), (36.0, 12.0)], 0.0)
+    router_ep = f"tcp/127.0.0.1:{free_port()}"
+    procs = []
+    s = None
+    try:
+        router = Proc(rover_planner("router", "--listen", router_ep))
+        procs.append(router)
+        router.wait_line("ready router")
+        s = open_session("client", [router_ep], timeout_s=20.0)
+        got = Collector()
+        s.declare_subscriber("rover/*/planner/*", got)
+        ports = {1: free_port(), 2: free_port()}
+        for sysid, (x, y, yaw) in {1: (13.0, 16.0, -45.0), 2: (2.0, 12.0, 0.0)}.items():
+            world = tmp_path / f"site{sysid}.toml"
+            world.write_text(SITE.format(x_m=x, y_m=y, yaw_deg=yaw))
+            procs.append(sim_proc(ports[sysid], sysid, world, tmp_path / f"r{sysid}.json",
+                                  speedup=2))
+            procs[-1].wait_line("ready")
+        # A: no goal, it only looks
+        procs.append(_companion(ports[1], "--zenoh-mode", "client", "--zenoh-connect", router_ep))
+
+        def a_sees_wall():
+            for p in reversed(got.by_key("rover/1/planner/obstacles")[-5:]):
+                obs = json.loads(p)["obstacles"]
+                if any(_dist_to_box(o["x_m"], o["y_m"]) < 1.0 and BOX[1] < o["y_m"] < BOX[3]
+                       for o in obs):
+                    return True
+            return False
+        wait_until(a_sees_wall, timeout_s=60.0, what="rover 1 sharing the wall's west face")
+        # B: drives to (36, 12)
+        procs.append(_companion(ports[2], "--zenoh-mode", "client", "--zenoh-connect",
+                                router_ep, goal=(36.0, 12.0)))
+        samples = []   # (B's distance to the wall when the path came, path points)
+
+        def b_paths_while_blind():
+            samples.clear()
+            pos = None
+            with got.lock:
+                items = list(got.items)
+            for k, p in items:
+                if k == "rover/2/planner/state":
+                    st = json.loads(p)
+                    if st.get("x_m") is not None:
+                        pos = (st["x_m"], st["y_m"])
+                elif k == "rover/2/planner/path" and pos is not None:
+                    pts = json.loads(p).get("global") or []   # the whole route to the goal
+                    if len(pts) >= 2:
+                        samples.append((_dist_to_box(*pos), pts))
+            return any(d > LIDAR_RANGE_M + 0.5 for d, _ in samples)
+        wait_until(b_paths_while_blind, timeout_s=60.0,
+                   what="a route from rover 2 while it is out of lidar range of the wall")
+        blind = [pts for d, pts in samples if d > LIDAR_RANGE_M + 0.5]
+        # the last route B planned before it could have seen the wall already goes round it
+        assert blind[-1][-1] == pytest.approx([36.0, 12.0], abs=1.0)
+        assert _route_clear_of_box(blind[-1], 0.3), blind[-1]
+    finally:
+        if s is not None:
+            s.close()
+        for p in reversed(procs):
+            p.__exit__(None, None, None)
