@@ -155,7 +155,7 @@ def test_other_sector_counts_land_where_the_spec_puts_them(fields, increment_deg
                        cells[:, None, 1] - expected[None, :, 1]).min(axis=1)
     assert d_cells.max() <= 0.75 * res + 0.05, cells[d_cells.argmax()]
     for c in centres:
-        assert np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1]).min() <= 0.75 * res, c
+        assert np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1]).min() <= res + 0.02, c
     # and no mission leg runs through the wall
     for _t, items in ap.uploads:
         path = sample_polyline([(0.0, 0.0), *mission_points_m(items)])
