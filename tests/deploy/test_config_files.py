@@ -35,7 +35,8 @@ def test_example_documents_every_setting_with_its_default(tmp_path):
     for section in ("link", "mission", "world", "loop"):
         obj = getattr(Config(), section)
         for f in dataclasses.fields(obj):
-            assert re.search(rf"(?m)^# {f.name} = .*# \S", text), f"{section}.{f.name} undocumented"
+            assert re.search(rf"(?m)^# {f.name} = .*# \S", text), \
+                f"{section}.{f.name} is not in deploy/companion.example.toml: add it with its default"
     for f in dataclasses.fields(RunSettings):
         assert re.search(rf"(?m)^(# )?{f.name} = .*# \S", text), f"run.{f.name} undocumented"
     from planner.fused import FusedParams
