@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 UINT16_MAX = 65535
 FRAME_BODY_FRD = 12
 NORTH_FRAMES = (0, 1)  # MAV_FRAME_GLOBAL, MAV_FRAME_LOCAL_NED: north aligned
+MIN_INCREMENT_DEG = 0.01  # at most 36 000 sectors in a full circle
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,9 @@ class Scan:
 def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
     """An OBSTACLE_DISTANCE message and the rover's ENU yaw -> a `Scan` (None when unusable)."""
     inc_deg = float(msg.increment_f) if getattr(msg, "increment_f", 0.0) > 0 else float(msg.increment)
-    if not (math.isfinite(inc_deg) and inc_deg > 0):
+    # finer than MIN_INCREMENT_DEG is no sensor: the sector table (360 / increment entries)
+    # would be gigabytes or fail to allocate (increment_f = 1e-30 once killed the process)
+    if not (math.isfinite(inc_deg) and inc_deg >= MIN_INCREMENT_DEG):
         return None
     frame = getattr(msg, "frame", FRAME_BODY_FRD)
     if frame == FRAME_BODY_FRD:
@@ -170,6 +173,7 @@ class WorldModel:
         self._hard_disk = _disk(cfg.rover_radius_m / self.res)
         self._static_plan = np.zeros(self.shape, dtype=bool)
         self._static_hard = np.zeros(self.shape, dtype=bool)
+        self._sensed_hard = np.zeros(self.shape, dtype=bool)  # kept up to date per scan window
         self.tracks: list[Track] = []
         self.last_block_m: tuple[float, float] | None = None  # where route_is_clear failed
         self.version = 0
@@ -270,7 +274,10 @@ class WorldModel:
         self._integrate_scan(scan, pose_x_m, pose_y_m)
         self._update_tracks(scan, pose_x_m, pose_y_m, now_s, was_free)
         n_sectors = max(int(round(360.0 / scan.increment_deg)), 1)
-        if len(scan.angle_rad) >= self.cfg.min_valid_fraction * min(n_sectors, 72):
+        # readings under min_distance do not count as seeing: "touching" all round is a
+        # covered or failed sensor (its hits fall inside the rover's own disc, cleared above)
+        seen = len(scan.angle_rad) - scan.close_readings
+        if seen >= self.cfg.min_valid_fraction * min(n_sectors, 72):
             self.last_scan_s = now_s   # a scan that sees most of the circle: the rover can see
         else:
             self.counters["sparse_scans"] += 1
@@ -326,6 +333,7 @@ class WorldModel:
         lo = self.logodds[rs, cs]
         lo[self_disc] = np.minimum(lo[self_disc], 0.0)
         self.logodds[rs, cs] = lo
+        self._refresh_hard(rs, cs)
         self.version += 1
 
     def _arc_hits(self, scan: Scan, hx, hy, px: float, py: float):
@@ -351,6 +359,23 @@ class WorldModel:
         y = py + rng[:, None] * np.sin(a)
         return np.concatenate([hx, x.ravel()]), np.concatenate([hy, y.ravel()])
 
+    def _refresh_hard(self, rs: slice, cs: slice) -> None:
+        """Re-grow the sensed cells of the window rs x cs by the rover radius (the window of a
+        scan: nothing outside it changed), so `hard_grid` never dilates the whole grid."""
+        pad = self._hard_disk.shape[0] // 2 + 1
+        R0, R1 = max(rs.start - pad, 0), min(rs.stop + pad, self.shape[0])
+        C0, C1 = max(cs.start - pad, 0), min(cs.stop + pad, self.shape[1])
+        grown = _dilate(self.logodds[R0:R1, C0:C1] > self.cfg.l_occupied, self._hard_disk)
+        # cells of the window itself: exactly the new value; the pad band around it may also be
+        # reached from cells outside the window, so there the new value only adds
+        inner = (slice(rs.start - R0, rs.stop - R0), slice(cs.start - C0, cs.stop - C0))
+        band = self._sensed_hard[R0:R1, C0:C1]
+        keep = band.copy()
+        band[...] = keep | grown
+        # a window cell can only lose its mark if nothing within the radius is occupied any more;
+        # such sources all lie inside [R0:R1, C0:C1], so `grown` is exact there
+        band[inner] = grown[inner]
+
     def _decay(self, now_s: float) -> None:
         """Pull every cell towards unknown (log-odds 0), once a second, time constant decay_s."""
         if self._last_decay_s is None:
@@ -362,7 +387,10 @@ class WorldModel:
         self._last_decay_s = now_s
         if dt <= 0:
             return
+        before = self.logodds > self.cfg.l_occupied
         self.logodds *= np.float32(math.exp(-dt / self.cfg.decay_s))
+        if (before & ~(self.logodds > self.cfg.l_occupied)).any():  # some cell was forgotten
+            self._sensed_hard = _dilate(self.logodds > self.cfg.l_occupied, self._hard_disk)
         self.version += 1
 
     # --- tracker -------------------------------------------------------------------------
@@ -497,9 +525,9 @@ class WorldModel:
         `WorldConfig.remove_movers`)."""
         if without_movers is None:
             without_movers = self.cfg.remove_movers
-        sensed = (self._sensed_without_movers() if without_movers
-                  else self.logodds > self.cfg.l_occupied)
-        return self._static_hard | _dilate(sensed, self._hard_disk)
+        if not without_movers:
+            return self._static_hard | self._sensed_hard
+        return self._static_hard | _dilate(self._sensed_without_movers(), self._hard_disk)
 
     def route_is_clear(self, points_m, skip_m: float = 0.0, movers_within_m: float = 3.0) -> bool:
         """True when the polyline `points_m` (ENU) keeps the rover radius from every occupied

@@ -53,15 +53,8 @@ def test_all_zero_obstacle_distance_is_a_one_byte_payload():
                  id="negative-increment_f"),
     pytest.param([300] * 72, dict(increment_f=math.nan), "dropped_obstacle_distance",
                  id="nan-increment_f"),
-    pytest.param([300] * 72, dict(increment_f=1e-30), "bad_readings", id="tiny-increment_f",
-                 marks=pytest.mark.xfail(strict=True, reason=(
-                     "companion bug: world_model.decode_obstacle_distance sizes its sector "
-                     "table as round(360 / increment_f) with no upper bound, so "
-                     "increment_f=1e-30 raises ValueError ('Maximum allowed dimension "
-                     "exceeded') out of the link's message handler and the companion process "
-                     "dies (increment_f=1e-6 asks for a 2.9 GB table per scan); a scan whose "
-                     "increment gives more sectors than it carries readings for should be "
-                     "dropped and counted"))),
+    # once fatal: the sector table was sized 360 / increment_f (see world_model.MIN_INCREMENT_DEG)
+    pytest.param([300] * 72, dict(increment_f=1e-30), "bad_readings", id="tiny-increment_f"),
 ])
 def test_blind_scans_hold_and_never_drive(distances, fields, counter):
     ap = FakeAutopilot()
@@ -80,12 +73,9 @@ def test_blind_scans_hold_and_never_drive(distances, fields, counter):
     assert ap.mode_commands(10) == []
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "companion bug: an OBSTACLE_DISTANCE whose every reading is 0 (the spec's 'touching', or "
-    "a sensor fault) puts each hit at min_distance 0.2 m, inside the rover's own 0.3 m disc, "
-    "which world_model._integrate_scan always clears; the scan still counts as fresh, so the "
-    "companion sees open ground, uploads a mission and asks for AUTO"))
 def test_all_zero_readings_never_drive():
+    # every reading 0 ("touching" all round: a covered or failed sensor) puts the hits at
+    # min_distance 0.2 m, inside the rover's own disc; it must not pass for open ground
     ap = FakeAutopilot()
     ap.distances_cm = [0] * 72
     with run_companion(ap, "--goal-enu", "10,0", zenoh=True) as comp:
@@ -94,7 +84,9 @@ def test_all_zero_readings_never_drive():
         wait_until(lambda: ap.mode_commands(4), 10, "HOLD")
         counters = comp.counters()
         alive = comp.alive()
+        texts = ap.statustexts()
     assert alive
+    assert any("range sensor stale" in t for t in texts), texts
     assert counters.get("close_readings", 0) >= 72 * N_SCANS // 2, counters
     assert ap.uploads == []
     assert ap.mode_commands(10) == []
