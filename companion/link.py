@@ -19,6 +19,7 @@ reboot: `Link.reboots` counts it and the owner re-synchronises (streams, home, m
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import time
@@ -158,6 +159,25 @@ def message_is_sane(msg) -> bool:
     return True
 
 
+def _check_signature_first(mav) -> None:
+    """Make `mav` (a pymavlink MAVLink) verify a frame's signature before it trusts the
+    frame's timestamp.
+
+    pymavlink's `MAVLink.check_signature` records a stream's timestamp before it compares the
+    signature, so one forged frame on the autopilot's (link, system, component) with a recent
+    timestamp turned every later genuine frame into an "old timestamp" reject: the companion
+    went blind of its own autopilot. Checked here first, a forgery changes nothing.
+    """
+    check_timestamp_and_signature = mav.check_signature
+
+    def check(msgbuf, src_system, src_component) -> bool:
+        digest = hashlib.sha256(mav.signing.secret_key + bytes(msgbuf[:-6])).digest()
+        return (digest[:6] == bytes(msgbuf[-6:])
+                and check_timestamp_and_signature(msgbuf, src_system, src_component))
+
+    mav.check_signature = check
+
+
 @dataclass
 class Target:
     """The autopilot we talk to."""
@@ -215,6 +235,7 @@ class Link:
         if self.signing_key is not None:
             self.master.setup_signing(self.signing_key, sign_outgoing=True,
                                       allow_unsigned_callback=lambda _mav, _msg_id: False)
+            _check_signature_first(self.master.mav)
         if self.target is not None:
             self.master.mav.srcSystem = self.target.sysid
         self._eof = False

@@ -50,18 +50,11 @@ def spoofs(t_ms: int) -> list:
     ]
 
 
-WRONG_KEY_BUG = (
-    "pymavlink bug the companion inherits: MAVLink.check_signature stores a stream's timestamp "
-    "before it checks the signature, so one frame from the autopilot's ids signed with a wrong "
-    "key and a current timestamp makes every later genuine frame of the autopilot (whose "
-    "signing timestamp lags) an 'old timestamp' reject: the companion goes blind of its own "
-    "autopilot (telemetry stale, HOLD, never resumes). companion.link.Link should verify the "
-    "signature before trusting the timestamp (forged frames carry the autopilot's own link id)")
-
-
 @pytest.mark.parametrize("forgery", [
     "unsigned",
-    pytest.param("wrong-key", marks=pytest.mark.xfail(strict=True, reason=WRONG_KEY_BUG)),
+    # once blinding: pymavlink stored the stream timestamp before checking the signature
+    # (companion.link._check_signature_first); forgeries carry the autopilot's own link id
+    "wrong-key",
 ])
 def test_unsigned_and_wrongly_signed_frames_are_ignored_signed_ones_believed(forgery):
     ap = FakeAutopilot(signing_key=KEY)
