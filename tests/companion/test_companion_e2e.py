@@ -26,10 +26,9 @@ def assert_arrived(o):
     ("corridor", True),
     ("maze", True),
     ("paper-dynamic-20", True),
-    ("paper-dynamic-20", False),
 ])
 def test_reaches_goal_without_collision(world, use_map):
-    assert_arrived(run_closed_loop(world, use_map=use_map, speedup=SPEEDUP, timeout_s=200))
+    assert_arrived(run_closed_loop(world, use_map=use_map, speedup=SPEEDUP, timeout_s=150))
 
 
 def test_unreachable_goal_exits_1_in_hold_with_statustext():

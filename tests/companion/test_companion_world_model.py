@@ -216,3 +216,14 @@ def test_static_wall_is_not_a_mover():
     for k in range(10):
         wm.integrate(scan_msg(d), 0.0, 0.0, 0.0, now_s=0.1 * k)
     assert wm.movers() == []
+
+
+def test_incremental_hard_grid_matches_full_dilation():
+    from companion.world_model import _dilate
+
+    wm = model()
+    for k in range(30):
+        t = 0.1 * k
+        wm.integrate(scan_msg(circle_ring(3.0, -2.0 + 0.5 * t, 0.3)), 0.0, 0.0, 0.0, now_s=t)
+    full = _dilate(wm.logodds > wm.cfg.l_occupied, wm._hard_disk)
+    assert np.array_equal(wm.hard_grid(), wm._static_hard | full)
