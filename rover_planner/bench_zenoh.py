@@ -31,6 +31,7 @@ from rover_planner import benchutil
 log = logging.getLogger(__name__)
 
 STEP_S = 0.005  # 200 Hz
+SLOW_SUB_S = 0.005  # the burst rows' subscriber: 5 ms per sample (a busy watcher)
 
 
 def _free_endpoint() -> str:
@@ -129,7 +130,7 @@ def _row(name: str, label: str, sink: _Sink, n: int, size: int,
 
 def _burst_rows(count: int, size_bytes: int = 150_000) -> list[dict]:
     """Why map and events use BLOCK: a burst of `count` map-sized puts to a subscriber that
-    takes 1 ms per sample, with zenoh's default congestion control (DROP) and with BLOCK."""
+    takes SLOW_SUB_S per sample, with zenoh's default congestion control (DROP) and BLOCK."""
     import zenoh
 
     from companion.zenoh_config import open_session
@@ -144,7 +145,7 @@ def _burst_rows(count: int, size_bytes: int = 150_000) -> list[dict]:
             lock, got = threading.Lock(), [0]
 
             def slow(_sample):
-                time.sleep(0.001)
+                time.sleep(SLOW_SUB_S)
                 with lock:
                     got[0] += 1
             sub = sub_s.declare_subscriber("bench/burst", slow)
@@ -160,7 +161,7 @@ def _burst_rows(count: int, size_bytes: int = 150_000) -> list[dict]:
             for _ in range(count):
                 pub.put(data)
             send_s = time.perf_counter() - t0
-            deadline = time.monotonic() + 5.0 + count * 0.002
+            deadline = time.monotonic() + 5.0 + count * 2 * SLOW_SUB_S
             last, still = -1, 0
             while time.monotonic() < deadline and still < 20:   # until 1 s with no arrival
                 with lock:
@@ -171,7 +172,7 @@ def _burst_rows(count: int, size_bytes: int = 150_000) -> list[dict]:
             sub.undeclare()
             pub.undeclare()
             rows.append({"name": f"zenoh burst of {count} x {size_bytes // 1000} kB puts to a "
-                                 f"1 ms/sample subscriber, {label}",
+                                 f"{SLOW_SUB_S * 1000:.0f} ms/sample subscriber, {label}",
                          "label": f"burst, {label.split()[0]}", "samples": int(last),
                          "lost": int(count - last), "payload_bytes": size_bytes,
                          "send_s": send_s})
