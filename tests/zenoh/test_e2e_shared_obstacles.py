@@ -121,7 +121,10 @@ def test_rover_b_avoids_a_wall_only_rover_a_has_seen(tmp_path):
         blind = [pts for d, pts in samples if d > LIDAR_RANGE_M + 0.5]
         # the last route B planned before it could have seen the wall already goes round it
         assert blind[-1][-1] == pytest.approx([36.0, 12.0], abs=1.0)
-        assert _route_clear_of_box(blind[-1], 0.3), blind[-1]
+        a_obs = [(round(o["x_m"], 1), round(o["y_m"], 1), round(o["radius_m"], 2)) for o in
+                 json.loads(got.by_key("rover/1/planner/obstacles")[-1])["obstacles"]]
+        assert _route_clear_of_box(blind[-1], 0.3), \
+            f"B's route {[(round(x, 1), round(y, 1)) for x, y in blind[-1][::10]]}, A shared {a_obs}"
     finally:
         if s is not None:
             s.close()
