@@ -41,7 +41,14 @@ class FlightRecorder:
                  wall=time.time) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        cut = False
+        if self.path.exists() and self.path.stat().st_size > 0:
+            with open(self.path, "rb") as f:       # a run cut by a power loss left half a line
+                f.seek(-1, 2)
+                cut = f.read(1) != b"\n"
         self._f = open(self.path, "a", encoding="utf-8")
+        if cut:
+            self._f.write("\n")
         self.period_s = period_s
         self.map_period_s = map_period_s
         self._wall = wall
@@ -129,10 +136,12 @@ class FlightRecorder:
 
 
 def read_record(path: str | Path) -> dict:
-    """A record file as {"start": dict|None, "samples": [...], "events": [...], "map": dict|None}
-    (the last map). Lines that are not JSON objects of schema 1 (a line cut by a power loss)
-    are skipped and counted in "skipped"."""
-    out = {"start": None, "samples": [], "events": [], "map": None, "skipped": 0}
+    """The last run of a record file as {"start": dict|None, "samples": [...], "events": [...],
+    "map": dict|None (its last map), "runs": int, "skipped": int}. A file the companion appended
+    to over several runs (a service) holds one `start` line per run; only the last run is
+    returned. Lines that are not JSON objects of schema 1 (a line cut by a power loss) are
+    skipped and counted in "skipped"."""
+    out = {"start": None, "samples": [], "events": [], "map": None, "runs": 0, "skipped": 0}
     with open(path, encoding="utf-8") as f:
         for line in f:
             line = line.strip()
@@ -147,8 +156,8 @@ def read_record(path: str | Path) -> dict:
                 out["skipped"] += 1
                 continue
             kind = obj.get("kind")
-            if kind == "start" and out["start"] is None:
-                out["start"] = obj
+            if kind == "start":
+                out.update(start=obj, samples=[], events=[], map=None, runs=out["runs"] + 1)
             elif kind == "sample":
                 out["samples"].append(obj)
             elif kind == "event":

@@ -83,6 +83,17 @@ def test_record_is_read_back_and_drawn(tmp_path):
     _synthetic_record(rec_path)
     rec = read_record(rec_path)
     assert len(rec["samples"]) == 31 and rec["skipped"] == 1 and rec["map"] is not None
+    # a service appends run after run: the last run is the one read (and drawn)
+    earlier = '{"schema": 1, "kind": "start", "goal": null}\n' + \
+        '{"schema": 1, "kind": "sample", "t_s": 0.0, "x_m": 99.0, "y_m": 99.0}\n'
+    two = tmp_path / "two.jsonl"
+    two.write_text(earlier + rec_path.read_text())
+    rec2 = read_record(two)
+    assert rec2["runs"] == 2 and rec2["samples"] == rec["samples"]
+    from companion.record import FlightRecorder
+
+    FlightRecorder(rec_path).close()          # reopened after the cut: the half line is ended
+    assert rec_path.read_text().endswith('"kind": "sam\n')
     done = rover_planner("figures", "--record", str(rec_path), "--out", str(tmp_path / "fig"))
     assert done.returncode == 0, done.stderr
     png = tmp_path / "fig" / "run.png"
