@@ -1,12 +1,14 @@
 """Shared obstacle map, closed loop: rover B routes around a wall only rover A has seen.
 
-Two sims of the same site and two companions, clients of one router, all real processes on
-loopback. A is parked beside the wall; B starts 17 m from it (lidar range 12 m) and drives
-past it: B's route must avoid the wall while B cannot have seen it itself.
+Three sims of the same site and three companions, clients of one router, all real processes
+on loopback. A is parked beside the wall; B starts 17 m from it (lidar range 12 m) and drives
+past it: B's route must avoid the wall while B cannot have seen it itself. C is parked far
+off; `watch --once --json` sees all three.
 """
 
 import json
 import math
+import subprocess
 
 import pytest
 
@@ -65,7 +67,11 @@ def _route_clear_of_box(points, clearance_m):
 
 
 def test_rover_b_avoids_a_wall_only_rover_a_has_seen(tmp_path):
-    """A (parked beside the wall) shares it; B, 17 m away (lidar 12 m), routes around it."""
+    """A (parked beside the wall) shares it; B, 17 m away (lidar 12 m), routes around it.
+
+    A third rover C, parked far off, makes it a fleet of three on one router, all of which
+    `watch --once --json` sees.
+    """
     # the straight route B would take without A's help runs through the wall
     assert not _route_clear_of_box([(2.0, 12.0), (36.0, 12.0)], 0.0)
     router_ep = f"tcp/127.0.0.1:{free_port()}"
@@ -78,15 +84,18 @@ def test_rover_b_avoids_a_wall_only_rover_a_has_seen(tmp_path):
         s = open_session("client", [router_ep], timeout_s=20.0)
         got = Collector()
         s.declare_subscriber("rover/*/planner/*", got)
-        ports = {1: free_port(), 2: free_port()}
-        for sysid, (x, y, yaw) in {1: (13.0, 16.0, -45.0), 2: (2.0, 12.0, 0.0)}.items():
+        ports = {1: free_port(), 2: free_port(), 3: free_port()}
+        starts = {1: (13.0, 16.0, -45.0), 2: (2.0, 12.0, 0.0), 3: (33.0, 3.0, 90.0)}
+        for sysid, (x, y, yaw) in starts.items():
             world = tmp_path / f"site{sysid}.toml"
             world.write_text(SITE.format(x_m=x, y_m=y, yaw_deg=yaw))
             procs.append(sim_proc(ports[sysid], sysid, world, tmp_path / f"r{sysid}.json",
                                   speedup=2))
             procs[-1].wait_line("ready")
-        # A: no goal, it only looks
-        procs.append(_companion(ports[1], "--zenoh-mode", "client", "--zenoh-connect", router_ep))
+        # A and C: no goal, they only look
+        for sysid in (1, 3):
+            procs.append(_companion(ports[sysid], "--zenoh-mode", "client", "--zenoh-connect",
+                                    router_ep))
 
         def a_sees_wall():
             for p in reversed(got.by_key("rover/1/planner/obstacles")[-5:]):
@@ -125,6 +134,13 @@ def test_rover_b_avoids_a_wall_only_rover_a_has_seen(tmp_path):
                  json.loads(got.by_key("rover/1/planner/obstacles")[-1])["obstacles"]]
         assert _route_clear_of_box(blind[-1], 0.3), \
             f"B's route {[(round(x, 1), round(y, 1)) for x, y in blind[-1][::10]]}, A shared {a_obs}"
+        res = subprocess.run(rover_planner("watch", "--zenoh-mode", "client", "--connect",
+                                           router_ep, "--once", "--json", "--timeout-s", "10"),
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0, res.stderr
+        rovers = json.loads(res.stdout)["rovers"]
+        assert set(rovers) == {"1", "2", "3"}
+        assert rovers["3"]["x_m"] == pytest.approx(33.0, abs=0.2)
     finally:
         if s is not None:
             s.close()
