@@ -151,10 +151,10 @@ class FakeAutopilot(MiniAutopilot):
         f = dict(increment=5, min_distance=20, max_distance=1200, increment_f=0.0,
                  angle_offset=0.0, frame=mavlink.MAV_FRAME_BODY_FRD)
         f.update(self.scan_fields)
-        m.obstacle_distance_send(f.pop("time_usec", t * 1000), mavlink.MAV_DISTANCE_SENSOR_LASER,
-                                 list(self.distances_cm), f["increment"], f["min_distance"],
-                                 f["max_distance"], f["increment_f"], f["angle_offset"],
-                                 f["frame"])
+        m.obstacle_distance_send(f.pop("time_usec", t * 1000),
+                                 mavlink.MAV_DISTANCE_SENSOR_LASER, list(self.distances_cm),
+                                 f["increment"], f["min_distance"], f["max_distance"],
+                                 f["increment_f"], f["angle_offset"], f["frame"])
         self.last_telemetry_mono = time.monotonic()
         if not self.scan_changes or self.scan_changes[-1][1] != tuple(self.distances_cm):
             self.scan_changes.append((self.last_telemetry_mono, tuple(self.distances_cm)))
@@ -208,11 +208,13 @@ class FakeAutopilot(MiniAutopilot):
     def messages(self, msg_type: str, since_mono: float = -math.inf) -> list:
         """(monotonic s, message) of one type received from the companion since a time."""
         with self._lock:
-            return [(t, m) for t, m in self.received if m.get_type() == msg_type and t >= since_mono]
+            return [(t, m) for t, m in self.received
+                    if m.get_type() == msg_type and t >= since_mono]
 
     def commands_of(self, command: int, since_mono: float = -math.inf) -> list:
         """(monotonic s, COMMAND_LONG) of one MAV_CMD received since a time."""
-        return [(t, m) for t, m in self.messages("COMMAND_LONG", since_mono) if m.command == command]
+        return [(t, m) for t, m in self.messages("COMMAND_LONG", since_mono)
+                if m.command == command]
 
     def mode_commands(self, mode: int, since_mono: float = -math.inf) -> list:
         """Monotonic times of MAV_CMD_DO_SET_MODE to custom mode `mode`."""

@@ -97,14 +97,20 @@ def fuzz_frames(n: int, seed: int, autopilot=(1, 1)) -> list[tuple[str, bytes]]:
             frame = full[:rng.randint(1, len(full) - 1)]
         elif kind == "bad_crc":
             b = bytearray(_valid_frame(rng, *autopilot))
-            k = len(b) - 1 - rng.randrange(2) if rng.random() < 0.5 else rng.randrange(10, len(b) - 2)
+            if rng.random() < 0.5:
+                k = len(b) - 1 - rng.randrange(2)           # the checksum
+            else:
+                k = rng.randrange(10, len(b) - 2)           # a payload byte
             b[k] ^= rng.randrange(1, 256)
             frame = bytes(b)
         elif kind == "garbage_autopilot":
             frame = _valid_frame(rng, *autopilot)
         else:
-            other = (rng.choice([s for s in range(1, 256) if s != autopilot[0]]), rng.randrange(256)) \
-                if rng.random() < 0.7 else (autopilot[0], rng.choice([0, 2, 100, 190, 250]))
+            if rng.random() < 0.7:      # another system
+                other = (rng.choice([s for s in range(1, 256) if s != autopilot[0]]),
+                         rng.randrange(256))
+            else:                       # the autopilot's system, another component
+                other = (autopilot[0], rng.choice([0, 2, 100, 190, 250]))
             frame = _valid_frame(rng, *other)
         out.append((kind, frame))
     return out

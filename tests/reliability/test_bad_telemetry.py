@@ -17,7 +17,7 @@ from fake_autopilot import HOME_ALT_MM, HOME_LAT_E7, HOME_LON_E7, FakeAutopilot,
 from fuzz_frames import pack
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import items_finite, mission_points_m
+from rel_geometry import items_finite, mission_points_m
 
 pytestmark = [pytest.mark.e2e, pytest.mark.zenoh, pytest.mark.timeout(120)]
 

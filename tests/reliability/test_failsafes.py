@@ -15,8 +15,8 @@ import time
 import pytest
 from fake_autopilot import FakeAutopilot, run_companion, wait_until
 
-from conftest import distance_to_points_m, mission_points_m, sample_polyline
-from test_obstacle_distance import wall, wedge_points_m
+from rel_geometry import (distance_to_points_m, mission_points_m, sample_polyline, wall,
+                          wedge_points_m)
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(90)]
 

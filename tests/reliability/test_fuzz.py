@@ -15,7 +15,7 @@ from fake_autopilot import FakeAutopilot, run_companion, wait_until
 from fuzz_frames import fuzz_frames
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import (GOAL_M, ROVER_RADIUS_M, START_M, WALL_BOX_M, distance_to_box_m,
+from rel_geometry import (GOAL_M, ROVER_RADIUS_M, START_M, WALL_BOX_M, distance_to_box_m,
                       items_finite, latlon_e7, mission_points_m, sample_polyline)
 
 pytestmark = [pytest.mark.e2e, pytest.mark.zenoh, pytest.mark.timeout(180)]

@@ -16,7 +16,7 @@ import pytest
 from fake_autopilot import FakeAutopilot, run_companion, wait_until
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import items_finite, mission_points_m
+from rel_geometry import items_finite, mission_points_m
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(150)]
 

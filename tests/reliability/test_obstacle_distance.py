@@ -20,11 +20,11 @@ from fake_autopilot import FakeAutopilot, run_companion, wait_until
 from fuzz_frames import pack
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import distance_to_points_m, mission_points_m, sample_polyline
+from rel_geometry import (distance_to_points_m, mission_points_m, sample_polyline, wall,
+                          wedge_points_m)
 
 pytestmark = [pytest.mark.e2e, pytest.mark.zenoh, pytest.mark.timeout(90)]
 
-NOTHING = 1201          # max_distance 1200 cm + 1: nothing within range
 NO_DATA = 65535
 N_SCANS = 15            # scans to wait for before judging (1.5 s at 10 Hz)
 
@@ -90,33 +90,6 @@ def test_all_zero_readings_never_drive():
     assert counters.get("close_readings", 0) >= 72 * N_SCANS // 2, counters
     assert ap.uploads == []
     assert ap.mode_commands(10) == []
-
-
-def wall(increment_deg: float, n_used: int, half_span_deg: float = 30.0, range_cm: int = 200):
-    """72 readings: `range_cm` in the sectors (k < n_used) centred within +-half_span of the
-    nose, NOTHING in the other used sectors, and 200 cm past the full circle (k >= n_used),
-    which must be ignored. Returns (distances, body angles in deg of the wall sectors)."""
-    d, angles = [], []
-    for k in range(72):
-        a = k * increment_deg
-        if k >= n_used:
-            d.append(range_cm)
-        elif min(a % 360.0, 360.0 - a % 360.0) <= half_span_deg:
-            d.append(range_cm)
-            angles.append(a)
-        else:
-            d.append(NOTHING)
-    return d, angles
-
-
-def wedge_points_m(angles_deg, increment_deg: float, range_m: float, n: int = 41) -> np.ndarray:
-    """ENU points along each wall sector's wedge at its reading (rover at 0, 0 facing east)."""
-    pts = []
-    for a in angles_deg:
-        for f in np.linspace(-0.5, 0.5, n):
-            enu = -math.radians(a + f * increment_deg)   # clockwise from the nose (east)
-            pts.append((range_m * math.cos(enu), range_m * math.sin(enu)))
-    return np.array(pts)
 
 
 @pytest.mark.parametrize("fields, increment_deg, n_used", [

@@ -14,7 +14,7 @@ from fake_autopilot import HOME_ALT_MM, KEY, FakeAutopilot, run_companion, wait_
 from fuzz_frames import pack
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import latlon_e7
+from rel_geometry import latlon_e7
 
 pytestmark = [pytest.mark.e2e, pytest.mark.zenoh, pytest.mark.timeout(120)]
 
