@@ -1,4 +1,5 @@
-"""NaN and out-of-range telemetry from the autopilot's own id is dropped, counted, never used.
+"""NaN and out-of-range telemetry from the autopilot's own id is dropped, counted, never used;
+a position that jumps off the grid (in range, absurd) stops the rover until it comes back.
 
 The rover is parked at home (0, 0) facing east, driving (AUTO) to (10, 0). For 2.5 s the
 autopilot's good 10 Hz telemetry is interleaved with bad frames of its own ids:
@@ -17,7 +18,7 @@ from fake_autopilot import HOME_ALT_MM, HOME_LAT_E7, HOME_LON_E7, FakeAutopilot,
 from fuzz_frames import pack
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rel_geometry import items_finite, mission_points_m
+from rel_geometry import items_finite, latlon_e7, mission_points_m
 
 pytestmark = [pytest.mark.e2e, pytest.mark.zenoh, pytest.mark.timeout(120)]
 
@@ -82,3 +83,25 @@ def test_nan_and_out_of_range_telemetry_dropped_and_never_used_for_a_route():
         assert np.hypot(*pts[0]) < 2.5, pts
         assert pts[:, 1].max() > 4.0 and np.abs(pts[:, 0]).max() < 2.0, pts
     assert holds == [], log_text[-4000:]
+
+
+def test_position_jump_off_the_grid_holds_uploads_nothing_and_resumes():
+    # a GPS glitch in range (1 km north): no route can start there, so HOLD and no mission;
+    # when the position comes back the companion drives on
+    ap = FakeAutopilot()
+    with run_companion(ap, "--goal-enu", "10,0") as comp:
+        wait_until(lambda: ap.uploads and ap.mode == 10, 60, "first mission and AUTO")
+        t_jump = time.monotonic()
+        ap.lat_e7, ap.lon_e7 = latlon_e7(0.0, 1000.0)
+        wait_until(lambda: ap.mode_commands(4, t_jump), 5, "HOLD after the jump")
+        t_hold = time.monotonic()
+        wait_until(lambda: time.monotonic() - t_hold > 1.5, 5, "1.5 s off the grid")
+        uploads_off = [u for u in ap.uploads if u[0] > t_jump]
+        autos_off = ap.mode_commands(10, t_jump)
+        ap.lat_e7, ap.lon_e7 = HOME_LAT_E7, HOME_LON_E7
+        t_back = time.monotonic()
+        wait_until(lambda: ap.mode_commands(10, t_back), 10, "AUTO once the position is back")
+        texts = ap.statustexts()
+        assert comp.alive(), comp.log()[-3000:]
+    assert uploads_off == [] and autos_off == []
+    assert any("no route" in t for t in texts), texts
