@@ -648,7 +648,8 @@ class Companion:
         """HOLD while there is no route. The goal is given up as unreachable after
         `unreachable_after_s` of the global search failing on the known map (static), or after
         `blocked_give_up_s` of local blockage (movers in the way, route checks failing)."""
-        static = reason in ("unreachable", "goal-blocked", "start-blocked", "goal inside")
+        # "start-blocked" is not among them: a rover touching something may still back out
+        static = reason in ("unreachable", "goal-blocked", "goal inside")
         if static:
             if self._no_route_since is None:
                 self._no_route_since = now

@@ -217,7 +217,9 @@ class WorldModel:
     def add_prior_map(self, grid: GridMap) -> None:
         """Lay a prior map (its own origin and resolution, ENU around home) into the static layer.
 
-        Each model cell takes the map cell under its centre; off-map cells stay as they are.
+        Each model cell takes the map cell under its centre; off-map cells stay as they are. A
+        map coarser than the model is grown by half its cell minus half of ours (the true edge
+        of a blocked map cell may lie that far out).
         """
         xx, yy = np.meshgrid(self.xs_m, self.ys_m)
         ci = np.floor((xx - grid.origin[0]) / grid.resolution).astype(np.int64)
@@ -225,6 +227,11 @@ class WorldModel:
         on = (ci >= 0) & (ci < grid.width) & (cj >= 0) & (cj < grid.height)
         blocked = np.zeros(self.shape, dtype=bool)
         blocked[on] = grid.occupied[cj[on], ci[on]]
+        if grid.resolution > self.res * 1.5:
+            # a coarser map's cell edge may lie up to half its cell from where the finer model
+            # cell ends: grow by that much (less our own half cell) to stay on the safe side
+            grow = (grid.resolution - self.res) / 2.0 / self.res
+            blocked = _dilate(blocked, _disk(grow + 1.0))
         self.static |= blocked
         self._refresh_static()
 
