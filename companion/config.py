@@ -94,6 +94,7 @@ class WorldConfig:
     mover_min_hits: int = 3
     mover_clear_m: float = 0.3
     min_valid_fraction: float = 0.5   # a scan with fewer sectors of data does not count as fresh
+    static_shadow_m: float = 0.5      # sensed hits this near the prior map / fence are not planned on
     remove_movers: bool = False   # take confirmed movers out of the grid (planner sees them only as circles)
 
 
@@ -156,6 +157,7 @@ _RANGES = {
     "world.track_gate_m": (0.01, 10, True), "world.track_timeout_s": (0.05, 60, True),
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
     "world.mover_clear_m": (0.0, 10, True), "world.min_valid_fraction": (0.0, 1.0, True),
+    "world.static_shadow_m": (0.0, 10, True),
     "loop.rate_hz": (0.1, 100, True), "loop.route_max_age_s": (0.01, 10, True),
     "loop.telemetry_max_age_s": (0.05, 60, True), "loop.lidar_max_age_s": (0.05, 60, True),
     "loop.goal_tolerance_m": (0.01, 100, True), "loop.deviation_m": (0.01, 100, True),

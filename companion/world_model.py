@@ -174,6 +174,7 @@ class WorldModel:
         self._static_plan = np.zeros(self.shape, dtype=bool)
         self._static_hard = np.zeros(self.shape, dtype=bool)
         self._sensed_hard = np.zeros(self.shape, dtype=bool)  # kept up to date per scan window
+        self._near_static = np.zeros(self.shape, dtype=bool)
         self.tracks: list[Track] = []
         self.last_block_m: tuple[float, float] | None = None  # where route_is_clear failed
         self.version = 0
@@ -212,6 +213,11 @@ class WorldModel:
     def _refresh_static(self) -> None:
         self._static_plan = _dilate(self.static, self._plan_disk)
         self._static_hard = _dilate(self.static, self._hard_disk)
+        # sensed hits this close to a known static obstacle only restate it, usually worse: a
+        # wall seen at a grazing angle is placed up to ~0.4 m too near (a sector's hit goes on
+        # its centre line), enough to close a mapped 1.5 m gap; they are left out of planning
+        self._near_static = _dilate(self.static, _disk(self.cfg.static_shadow_m / self.res)) \
+            if self.cfg.static_shadow_m > 0 else np.zeros(self.shape, dtype=bool)
         self.version += 1
 
     def add_prior_map(self, grid: GridMap) -> None:
@@ -372,7 +378,8 @@ class WorldModel:
         pad = self._hard_disk.shape[0] // 2 + 1
         R0, R1 = max(rs.start - pad, 0), min(rs.stop + pad, self.shape[0])
         C0, C1 = max(cs.start - pad, 0), min(cs.stop + pad, self.shape[1])
-        grown = _dilate(self.logodds[R0:R1, C0:C1] > self.cfg.l_occupied, self._hard_disk)
+        grown = _dilate((self.logodds[R0:R1, C0:C1] > self.cfg.l_occupied)
+                        & ~self._near_static[R0:R1, C0:C1], self._hard_disk)
         # cells of the window itself: exactly the new value; the pad band around it may also be
         # reached from cells outside the window, so there the new value only adds
         inner = (slice(rs.start - R0, rs.stop - R0), slice(cs.start - C0, cs.stop - C0))
@@ -397,7 +404,8 @@ class WorldModel:
         before = self.logodds > self.cfg.l_occupied
         self.logodds *= np.float32(math.exp(-dt / self.cfg.decay_s))
         if (before & ~(self.logodds > self.cfg.l_occupied)).any():  # some cell was forgotten
-            self._sensed_hard = _dilate(self.logodds > self.cfg.l_occupied, self._hard_disk)
+            self._sensed_hard = _dilate((self.logodds > self.cfg.l_occupied) & ~self._near_static,
+                                        self._hard_disk)
         self.version += 1
 
     # --- tracker -------------------------------------------------------------------------
@@ -579,8 +587,9 @@ class WorldModel:
             return False
         sensed = (self._sensed_without_movers() if self.tracks and self.cfg.remove_movers
                   else None)
-        bad = self.static[jj, ii] | (sensed[jj, ii] if sensed is not None
-                                     else self.logodds[jj, ii] > self.cfg.l_occupied)
+        bad = self.static[jj, ii] | ((sensed[jj, ii] if sensed is not None
+                                      else self.logodds[jj, ii] > self.cfg.l_occupied)
+                                     & ~self._near_static[jj, ii])
         if bad.any():
             k = int(np.argmax(bad))
             self.last_block_m = (float(self.xs_m[ii[k]]), float(self.ys_m[jj[k]]))
