@@ -26,6 +26,13 @@ def assert_arrived(o):
     ("corridor", True),
     ("maze", True),
     ("paper-dynamic-20", True),
+    ("paper-dynamic-20", False),
+    ("corridor", False),
+    pytest.param("maze", False, marks=pytest.mark.xfail(
+        reason="known limitation: unmapped, a wall seen at a grazing angle is placed up to "
+               "~0.4 m too near (hits go on the sector's centre line) and closes the maze's "
+               "1.5 m stub gaps from afar; the global search then fails and it gives up",
+        strict=False)),
 ])
 def test_reaches_goal_without_collision(world, use_map):
     assert_arrived(run_closed_loop(world, use_map=use_map, speedup=SPEEDUP, timeout_s=150))
