@@ -1,0 +1,37 @@
+"""Values the link drops: NaN and out-of-range telemetry; bad connection strings and keys."""
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from companion.link import message_is_sane, open_connection, parse_signing_key
+
+
+def test_nan_and_out_of_range_are_not_sane():
+    assert message_is_sane(mav.MAVLink_attitude_message(1, 0.0, 0.0, 1.0, 0, 0, 0))
+    assert not message_is_sane(mav.MAVLink_attitude_message(1, 0.0, 0.0, math.nan, 0, 0, 0))
+    assert not message_is_sane(mav.MAVLink_attitude_message(1, 0.0, 0.0, 9.0, 0, 0, 0))
+    ok = mav.MAVLink_global_position_int_message(1, -353632620, 1491652370, 0, 0, 0, 0, 0, 0)
+    assert message_is_sane(ok)
+    assert not message_is_sane(mav.MAVLink_global_position_int_message(
+        1, 950000000, 1491652370, 0, 0, 0, 0, 0, 0))
+    assert not message_is_sane(mav.MAVLink_global_position_int_message(1, 0, 0, 0, 0, 0, 0, 0, 0))
+    bad_scan = mav.MAVLink_obstacle_distance_message(0, 0, [100] * 72, 5, 500, 400, 5.0, 0.0, 12)
+    assert not message_is_sane(bad_scan)   # max_distance below min_distance
+    nan_scan = mav.MAVLink_obstacle_distance_message(0, 0, [100] * 72, 5, 20, 1200, math.nan,
+                                                     0.0, 12)
+    assert not message_is_sane(nan_scan)
+
+
+def test_serial_baud_must_be_an_integer():
+    with pytest.raises(ValueError, match="baud 'fast'"):
+        open_connection("/dev/ttyNOPE,fast")
+
+
+def test_signing_key_checked():
+    assert parse_signing_key("00" * 32) == bytes(32)
+    with pytest.raises(ValueError, match="hexadecimal"):
+        parse_signing_key("zz" * 32)
+    with pytest.raises(ValueError, match="32 bytes"):
+        parse_signing_key("00" * 16)
