@@ -61,7 +61,7 @@ def draw_run(png_path, world, driven_m, paths_m=(), tracks=(), *, title: str = "
         ax.plot([], [], "o", ms=5, color="tab:orange",
                 label="moving obstacles as tracked\n(companion; light = early,\ndiscs = last seen)")
         for x, y, r in tracks[-1]:
-            ax.add_patch(Circle((x, y), r, fc="tab:orange", ec="darkred", alpha=0.8, lw=0.8,
+            ax.add_patch(Circle((x, y), r, fc="tab:orange", ec="darkred", alpha=0.3, lw=0.6,
                                 zorder=4))
 
     paths = [np.asarray(p, float).reshape(-1, 2) for p in paths_m if len(p)]
