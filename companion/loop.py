@@ -129,6 +129,7 @@ class Companion:
         self._blocked_since: float | None = None
         self._last_grid_s = -math.inf
         self._last_forced_replan_s = -math.inf
+        self._items_cap = cfg.mission.max_items
         self._grid_version = -1
         self._pending_scan = None
         self._engaged = False
@@ -513,7 +514,7 @@ class Companion:
         wps = routing.waypoints_from_route(
             route_m, (pose.x_m, pose.y_m), horizon_m=mc.horizon_m, simplify_tol_m=mc.simplify_tol_m,
             max_spacing_m=mc.max_spacing_m, first_wp_min_m=mc.first_wp_min_m,
-            max_items=mc.max_items, turn_spacing_m=mc.turn_spacing_m)
+            max_items=self._items_cap, turn_spacing_m=mc.turn_spacing_m)
         if len(wps) == 0:
             return None
         check = np.vstack([[pose.x_m, pose.y_m], wps])
@@ -596,6 +597,10 @@ class Companion:
         return None
 
     def _upload(self, wps, reason: str, to_goal: bool) -> None:
+        if reason == "mission in use blocked" and self.telemetry.mode == "AUTO":
+            # safety first: on a lossy link an upload can take seconds; do not drive the old,
+            # blocked mission meanwhile (AUTO is set again once the new one is in)
+            self.control.try_set_mode(HOLD)
         items = waypoint_items(wps, self.home)
         t0 = time.perf_counter()
         try:
@@ -606,8 +611,14 @@ class Companion:
             self.counters["upload_failures"] += 1
             log.warning("mission upload failed: %s", exc)
             return
+        took_ap_s = (time.perf_counter() - t0) * self.link.clock.rate
         log.info("uploaded %d waypoints (%s) in %.0f ms", len(wps), reason,
                  1000 * (time.perf_counter() - t0))
+        # a slow link (loss, latency) gets shorter missions, a fast one the configured length
+        if took_ap_s > 1.0:
+            self._items_cap = max(8, self._items_cap // 2)
+        elif took_ap_s < 0.3:
+            self._items_cap = min(self.cfg.mission.max_items, self._items_cap + 4)
         log.debug("waypoints %s", np.round(wps, 2).tolist())
         self.counters["uploads"] += 1
         self.last_items = items
