@@ -26,7 +26,10 @@ Each cycle:
    `deviation_horizon_m` metres, or fewer than `end_margin_m` of mission remain ahead while the
    goal lies beyond it. Deviation uploads are at least `min_upload_interval_s` apart. After an
    upload the current item is set to 1: the first waypoint, which by construction lies at
-   least `first_wp_min_m` ahead of the rover (the nearest item ahead).
+   least `first_wp_min_m` ahead of the rover (the nearest item ahead). A blocked mission in
+   use is replaced with the rover in HOLD; a route blocked further on is uploaded up to
+   `blocked_standoff_m` short of the blockage when that leaves `min_prefix_m`; missions get
+   shorter (to 8 items) while uploads take over 1 s of autopilot time.
 6. no route -> HOLD ("no route"); no route for `unreachable_after_s` -> STATUSTEXT
    "unreachable", HOLD, exit 1.
 """
