@@ -27,7 +27,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -178,7 +178,6 @@ class Observer:
         self.tracks: collections.deque = collections.deque(maxlen=max_track_samples)
         self.events: list[dict] = []
         self.cycle_s: collections.deque = collections.deque(maxlen=20000)
-        self.mode_changes = 0
         self._session = open_session("peer", [endpoint], [], timeout_s=open_timeout_s)
         prefix = f"rover/{self.sysid}/planner/"
         self._subs = [self._session.declare_subscriber(prefix + k, cb) for k, cb in (
@@ -198,8 +197,6 @@ class Observer:
         if st is None:
             return
         with self._lock:
-            if self.latest_state is not None and st.get("mode") != self.latest_state.get("mode"):
-                self.mode_changes += 1
             self.latest_state = st
             x, y = st.get("x_m"), st.get("y_m")
             if isinstance(x, (int, float)) and isinstance(y, (int, float)):
@@ -317,7 +314,6 @@ class LoopSpec:
     sim_args: tuple[str, ...] = ()
     companion_args: tuple[str, ...] = ()
     ready_timeout_s: float = 60.0
-    world_goal: tuple[float, float] | None = field(default=None, init=False)
 
 
 def world_goal_m(world: str) -> tuple[float, float, float] | None:
