@@ -75,10 +75,11 @@ class FlightRecorder:
                                                                "y_m": comp.goal_m[1]}})
         self._started = True
 
-    def sample(self, comp) -> bool:
-        """Write a sample when one is due (1 per `period_s` of autopilot time); True if written."""
+    def sample(self, comp, force: bool = False) -> bool:
+        """Write a sample when one is due (1 per `period_s` of autopilot time) or `force`d;
+        True if written."""
         now = comp.link.clock.now_s()
-        if now < self._next_s or comp.home is None:
+        if comp.home is None or (now < self._next_s and not force):
             return False
         if not self._started:
             self._start(comp)
@@ -124,11 +125,12 @@ class FlightRecorder:
             "stamp_s", "encoding", "width", "height", "resolution_m", "origin_m", "data")}})
 
     def close(self, comp=None) -> None:
-        """Write the final map (when `comp` is given) and close the file."""
+        """Write the final pose and map (when `comp` is given) and close the file."""
         if self._f.closed:
             return
         if comp is not None:
             try:
+                self.sample(comp, force=True)   # the record ends where the run ended
                 self.write_map(comp)
             except Exception:  # a record must never keep the companion from exiting
                 log.exception("final map of the record")

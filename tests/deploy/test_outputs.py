@@ -143,7 +143,7 @@ def test_closed_loop_writes_log_record_and_missions(tmp_path, start_sim):
     t = [s["t_s"] for s in rec["samples"]]
     # one sample per second of autopilot time at most (never bunched); longer gaps where a
     # cycle itself took long (the planner's first call loads numba kernels as the sim runs on)
-    assert len(t) >= 3 and np.diff(t).min() >= 0.9, t   # (the clock is extrapolated between messages)
+    assert len(t) >= 3 and np.diff(t[:-1]).min() >= 0.9, t   # (the last one is written at exit)
     last = rec["samples"][-1]
     assert np.hypot(last["x_m"] - 6, last["y_m"] - 5) < 1.5
     assert any(s["route"] for s in rec["samples"])
