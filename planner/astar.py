@@ -132,7 +132,8 @@ def _before(fa, ga, fb, gb):
 
 @njit(cache=True, inline="always")
 def heap_push(hf, hg, hv, n, f, gval, v):
-    """Insert (f, g, v) into the binary heap of size n held in hf/hg/hv; the caller grows it."""
+    """Insert (f, g, v) into the binary heap of size n held in hf/hg/hv (or sift it up from
+    the hole at index n); the caller grows the arrays."""
     i = n
     while i > 0:
         p = (i - 1) >> 1
@@ -173,21 +174,7 @@ def heap_pop(hf, hg, hv, n):
         hg[i] = hg[c]
         hv[i] = hv[c]
         i = c
-    f = hf[n]
-    gval = hg[n]
-    v = hv[n]
-    while i > 0:
-        p = (i - 1) >> 1
-        if _before(f, gval, hf[p], hg[p]):
-            hf[i] = hf[p]
-            hg[i] = hg[p]
-            hv[i] = hv[p]
-            i = p
-        else:
-            break
-    hf[i] = f
-    hg[i] = gval
-    hv[i] = v
+    heap_push(hf, hg, hv, i, hf[n], hg[n], hv[n])   # sift the last entry up from the hole
     return top
 
 
