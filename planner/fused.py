@@ -9,7 +9,12 @@ Two faces:
   or the current grid blocks what is left of it; each cycle only runs the improved APF over a
   window of the next interval points and fits that, so a cycle touches a few hundred cells,
   never the whole grid (the grid-wide work, inflation and the contour map, happens only when
-  the global path is recomputed or after the map has changed).
+  the global path is recomputed or after the map has changed). When the grid blocks the rest
+  of the path, the blocked stretch is repaired first: the same global search from the start
+  cell to a rejoin point on the old path past the blockage, in a padded window round the two
+  (`FusedParams.repair_pad_cells`), spliced onto the old path; only when that finds nothing
+  does the search run over the whole map, so "unreachable" still means the full search proved
+  there is no way.
 
 Where the paper is silent we chose:
 
@@ -80,6 +85,12 @@ class FusedParams:
     gave the fused route 20 % less total turning than "improved-astar" (the paper's greedy
     screening, which detours round whole blocks: 1.67 against 2.10 rad on average), at the
     same success rate (199 of 199).
+    `repair`: when the grid blocks the rest of the global path, `FusedPlanner.update` first
+    repairs it (a search in a window from the start cell to a rejoin point on the old path)
+    and runs the full global search only when that fails. `repair_pad_cells`: the window is
+    the box round the start cell and the rejoin point grown by this many cells (clipped to
+    the map). `repair_rejoin_cells`: the rejoin point lies at least this far along the old
+    path past its last blocked cell (and past the local window).
     `apf`: gains and limits of the improved APF (its robot radius, R and K are taken from here).
     """
 
@@ -100,11 +111,14 @@ class FusedParams:
     predict_s: float = 0.0
     predict_steps: int = 2
     global_algorithm: str = "weighted-contour-astar"
+    repair: bool = True
+    repair_pad_cells: int = 40
+    repair_rejoin_cells: float = 8.0
     apf: ImprovedAPFParams = field(default_factory=ImprovedAPFParams)
 
     def __post_init__(self) -> None:
         for name in ("robot_radius_cells", "inflation_cells", "raster_margin_cells",
-                     "predict_s"):
+                     "predict_s", "repair_rejoin_cells"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"FusedParams.{name} must be a finite number >= 0, got {v!r}")
@@ -115,6 +129,9 @@ class FusedParams:
         if not (isinstance(self.predict_steps, int) and self.predict_steps >= 1):
             raise ValueError(f"FusedParams.predict_steps must be an integer >= 1, got "
                              f"{self.predict_steps!r}")
+        if not (isinstance(self.repair_pad_cells, int) and self.repair_pad_cells >= 1):
+            raise ValueError(f"FusedParams.repair_pad_cells must be an integer >= 1, got "
+                             f"{self.repair_pad_cells!r}")
         if not (isinstance(self.iteration_k, int) and self.iteration_k > 0):
             raise ValueError(f"FusedParams.iteration_k must be a positive integer, got "
                              f"{self.iteration_k!r}")
@@ -144,6 +161,10 @@ class Route:
     "initial", "goal-changed", "map-changed", "blocked", "off-path", "reused", "at-goal"
     (found), or "unreachable", "blocked", "goal-blocked", "start-blocked", and "stopped" or
     "max_expansions" when the global search was cut short by its budget (not found).
+    `info["global"]` says how the global path came about this cycle: "kept" (reused),
+    "repaired" (only the blocked stretch was searched again, in a window; `replanned_global`
+    is then True too: the path changed), or "full" (the global search over the whole map);
+    `info["repair"]` says why a repair was not used when one was tried.
     """
 
     found: bool
@@ -316,17 +337,77 @@ class FusedPlanner:
             self._inflated = inflate(self._grid.occupied, self._clearance_cells())
         return self._inflated
 
-    def _plan_global(self, start_cell, goal_cell):
-        p = self.params
+    def _search_occ(self, start_cell, goal_cell) -> np.ndarray:
+        """The occupancy the global search (full or repair) runs on: the inflated grid with
+        the cells round the start and the goal cell opened (read-only when nothing opened)."""
         raw = self._grid.occupied
         occ = self._inflated_grid()
         if self._clearance_cells() > 0.5:
             occ = occ.copy()
             _open_around(occ, raw, start_cell, self._clearance_cells())
             _open_around(occ, raw, goal_cell, self._clearance_cells())
+        return occ
+
+    def _plan_global(self, start_cell, goal_cell, occ=None):
+        p = self.params
+        if occ is None:
+            occ = self._search_occ(start_cell, goal_cell)
         res = _search(occ, start_cell, goal_cell, p.global_algorithm, p.contour_influence_cells,
                       self.should_stop, self.max_expansions)
         return res
+
+    def _repair(self, pos: np.ndarray, start_cell, occ: np.ndarray):
+        """The global path repaired round what now blocks it, or None; and a word on how.
+
+        On `occ` (the full search's occupancy) the old path's cells from the one nearest the
+        interval point last passed are checked, a move counting as blocked when its end cell is
+        or, for a diagonal, when it would cut a blocked corner. The rejoin point is the old
+        path's cell at least `repair_rejoin_cells` past the last blocked move and past the
+        local window; the global search (same algorithm, same occupancy) runs in the box round
+        the start cell and the rejoin point grown by `repair_pad_cells`, clipped to the map;
+        its path and the old one from the rejoin point on are the new global path. The contour
+        heights of the search are those of the box (an obstacle just outside it does not raise
+        them), so the repair is optimal within the box up to that edge effect.
+        """
+        p = self.params
+        glob = self._global
+        self._progress(pos)
+        anchor = self._wp[self._prog]
+        k0 = int(np.argmin(np.hypot(glob[:, 0] - anchor[0], glob[:, 1] - anchor[1])))
+        # the last point may be the goal itself, off its cell's centre: check cells
+        cells = np.floor(glob + 0.5).astype(np.int64)
+        h, w = occ.shape
+        rest = cells[k0:]
+        bad = occ[rest[:, 1], rest[:, 0]].copy()
+        d = np.diff(rest, axis=0)
+        diag = np.flatnonzero((d[:, 0] != 0) & (d[:, 1] != 0))
+        if len(diag):
+            a, b = rest[diag], rest[diag + 1]
+            bad[diag + 1] |= occ[a[:, 1], b[:, 0]] | occ[b[:, 1], a[:, 0]]
+        if not bad.any():
+            return None, "no blocked cell on the search grid"
+        kb = k0 + int(np.flatnonzero(bad)[-1])
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(glob, axis=0).T))])
+        window = ((p.local_window_points or 0) + 1) * p.interval_cells
+        kr = int(np.searchsorted(arc, max(arc[kb] + p.repair_rejoin_cells, arc[k0] + window)))
+        if kr >= len(glob) - 1:
+            return None, "the rejoin point would be the goal"
+        rx, ry = (int(v) for v in cells[kr])
+        if occ[ry, rx]:
+            return None, "the rejoin point is blocked"
+        sx, sy = start_cell
+        pad = p.repair_pad_cells
+        x0, x1 = max(min(sx, rx) - pad, 0), min(max(sx, rx) + pad, w - 1)
+        y0, y1 = max(min(sy, ry) - pad, 0), min(max(sy, ry) + pad, h - 1)
+        if x1 - x0 + 1 >= w and y1 - y0 + 1 >= h:
+            return None, "the window is the whole map"
+        res = _search(occ[y0:y1 + 1, x0:x1 + 1], (sx - x0, sy - y0), (rx - x0, ry - y0),
+                      p.global_algorithm, p.contour_influence_cells, self.should_stop,
+                      self.max_expansions)
+        if not res.found:
+            return None, f"window search: {res.info.get('reason', 'no path')}"
+        path = np.asarray(res.path, dtype=float) + np.array([x0, y0], dtype=float)
+        return np.vstack([path, glob[kr + 1:]]), "repaired"
 
     def _blocked(self) -> bool:
         """True when the current grid blocks the rest of the global path."""
@@ -394,22 +475,34 @@ class FusedPlanner:
             reason = "blocked"
         elif self._progress(pos) > p.off_path_cells:
             reason = "off-path"
+        how = {"global": "kept"}
         if reason != "reused":
             start_cell = self._free_cell_near(pos)
             if start_cell is None:
                 return fail("start-blocked", why="no free cell near the pose")
-            res = self._plan_global(start_cell, grid.cell_of(*self._goal))
+            goal_cell = grid.cell_of(*self._goal)
+            occ = self._search_occ(start_cell, goal_cell)
             replanned = True
-            if not res.found:
-                self._global = None
-                self._pending = "initial"
-                why = res.info.get("reason", "no path")
-                # a search cut short by its budget says so; only a finished one proves it
-                return fail("unreachable" if why == "no path" else why, replanned=True)
-            self._global = np.asarray(res.path, dtype=float)
-            if float(np.hypot(*(self._global[-1] - goal))) > 1e-9:
-                # the search ends on the goal's cell centre; the route ends on the goal itself
-                self._global = np.vstack([self._global, goal])
+            repaired = None
+            if reason == "blocked" and p.repair:
+                repaired, how["repair"] = self._repair(pos, start_cell, occ)
+            if repaired is not None:
+                how["global"] = "repaired"
+                self._global = repaired
+            else:
+                how["global"] = "full"
+                res = self._plan_global(start_cell, goal_cell, occ)
+                if not res.found:
+                    self._global = None
+                    self._pending = "initial"
+                    why = res.info.get("reason", "no path")
+                    # a search cut short by its budget says so; only a finished one proves it
+                    return fail("unreachable" if why == "no path" else why, replanned=True,
+                                **how)
+                self._global = np.asarray(res.path, dtype=float)
+                if float(np.hypot(*(self._global[-1] - goal))) > 1e-9:
+                    # the search ends on the goal's cell centre; the route ends on the goal
+                    self._global = np.vstack([self._global, goal])
             self._wp, self._turn = interval_points(self._global, p.interval_cells)
             self._prog = 0
             self._pending = "reused"
@@ -431,11 +524,12 @@ class FusedPlanner:
             if (np.hypot(goal[0] - obs[:, 0], goal[1] - obs[:, 1]) < reach).any() \
                     and end == len(self._wp):
                 return Route(False, empty, glob_pts, float(now_s), replanned, "goal-blocked",
-                             {"why": "an obstacle sits on the goal"})
+                             {"why": "an obstacle sits on the goal", **how})
         win = np.vstack([pos, self._wp[nxt:end]])
         turn = np.concatenate([[True], self._turn[nxt:end]])
         end_is_goal = end == len(self._wp)
         local, labels, lturn, info = self._local(win, turn, end_is_goal, obs)
+        info.update(how)
         if local is None:
             return Route(False, empty, glob_pts, float(now_s), replanned, "blocked", info)
         if p.fit and len(local) > 3:
