@@ -192,6 +192,36 @@ def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
     return (fenced | (np.hypot(dx, dy) < radius_cells))[1:-1, 1:-1]
 
 
+def reinflate(inflated: np.ndarray, old: np.ndarray, new: np.ndarray,
+              radius_cells: float) -> np.ndarray | None:
+    """`inflate(new, radius_cells)` from `inflated` = `inflate(old, radius_cells)` when the two
+    occupancies differ only in a small box: only that box grown by ceil(radius) + 2 cells is
+    inflated again (from a box grown twice as much, so that every cell written sees the same
+    blocked cells within its reach as on the whole map, and the box's own edge, which
+    `inflate` takes for the map's border, lies beyond the reach of every cell written).
+    Returns a new array, or None when the change covers more than a quarter of the map (a
+    full `inflate` is then as cheap)."""
+    if radius_cells <= 0.5:
+        return np.array(new, dtype=bool, copy=True)
+    diff = old != new
+    rows = np.flatnonzero(diff.any(axis=1))
+    if len(rows) == 0:
+        return inflated.copy()
+    cols = np.flatnonzero(diff.any(axis=0))
+    h, w = new.shape
+    m = int(math.ceil(radius_cells)) + 2
+    wy0, wy1 = max(rows[0] - m, 0), min(rows[-1] + m, h - 1)
+    wx0, wx1 = max(cols[0] - m, 0), min(cols[-1] + m, w - 1)
+    if 4 * (wy1 - wy0 + 1) * (wx1 - wx0 + 1) > h * w:
+        return None
+    cy0, cy1 = max(wy0 - m, 0), min(wy1 + m, h - 1)
+    cx0, cx1 = max(wx0 - m, 0), min(wx1 + m, w - 1)
+    part = inflate(new[cy0:cy1 + 1, cx0:cx1 + 1], radius_cells)
+    out = inflated.copy()
+    out[wy0:wy1 + 1, wx0:wx1 + 1] = part[wy0 - cy0:wy1 - cy0 + 1, wx0 - cx0:wx1 - cx0 + 1]
+    return out
+
+
 def rasterise(shape, obs: np.ndarray, extra_cells: float, offset=(0, 0)) -> np.ndarray:
     """Bool mask of `shape` (rows, cols): cells whose centre (shifted by `offset` = (x0, y0)
     of the mask's cell (0, 0)) lies within radius + `extra_cells` of a circle of `obs`."""
@@ -316,15 +346,19 @@ class FusedPlanner:
 
     def set_grid(self, grid: GridMap) -> None:
         """New occupancy. A different shape forces a replan; otherwise the next update checks
-        whether the rest of the global path is still free."""
+        whether the rest of the global path is still free. When only a patch changed, the
+        inflated grid is brought up to date in that patch (`reinflate`), not rebuilt."""
         if grid.shape != self._grid.shape:
             self._global = None
             self._pending = "map-changed"
+            self._inflated = None
         elif np.array_equal(grid.occupied, self._grid.occupied):
             self._grid = grid
             return
+        elif self._inflated is not None:
+            self._inflated = reinflate(self._inflated, self._grid.occupied, grid.occupied,
+                                       self._clearance_cells())
         self._grid = grid
-        self._inflated = None
         self._grid_checked = False
 
     # --- the cycle ----------------------------------------------------------------------

@@ -7,7 +7,7 @@ import pytest
 
 from planner import GridMap
 from planner.astar import grid_path_valid
-from planner.fused import FusedParams, FusedPlanner, inflate
+from planner.fused import FusedParams, FusedPlanner, inflate, reinflate
 from planner.metrics import min_clearance
 from planner.result import path_length
 
@@ -149,3 +149,31 @@ def test_a_blockage_near_the_goal_falls_back_to_the_full_search():
 def test_repair_params_are_checked(field, value):
     with pytest.raises(ValueError, match=field):
         FusedParams(**{field: value})
+
+
+def test_reinflate_of_a_changed_patch_equals_inflating_the_whole_map():
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(200):
+        h, w = (int(v) for v in rng.integers(20, 100, 2))
+        old = rng.random((h, w)) < rng.uniform(0.0, 0.15)
+        new = old.copy()
+        bh, bw = (int(v) for v in rng.integers(1, 9, 2))
+        y, x = int(rng.integers(0, h)), int(rng.integers(0, w))   # patches at the border too
+        new[y:y + bh, x:x + bw] = rng.random(new[y:y + bh, x:x + bw].shape) < 0.5
+        r = float(rng.uniform(0.6, 4.0))
+        out = reinflate(inflate(old, r), old, new, r)
+        if out is not None:
+            checked += 1
+            assert np.array_equal(out, inflate(new, r))
+    assert checked >= 150
+
+
+def test_reinflate_leaves_large_changes_to_a_full_inflate():
+    old = np.zeros((30, 30), dtype=bool)
+    new = old.copy()
+    new[2, 2] = new[27, 27] = True                     # the box spans the map
+    assert reinflate(inflate(old, 1.5), old, new, 1.5) is None
+    small = old.copy()
+    small[15, 15] = True
+    assert np.array_equal(reinflate(inflate(old, 1.5), old, small, 1.5), inflate(small, 1.5))
