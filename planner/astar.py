@@ -2,20 +2,32 @@
 
 Moves: 8 neighbours, cost 1 orthogonal and sqrt(2) diagonal; a diagonal move needs both
 orthogonally adjacent cells free (no corner cutting: the MovingAI convention, so lengths are
-checkable against the published optimal lengths). Heuristic: Euclidean distance (the paper's
-eq. 2); "octile" is offered as a parameter (also admissible and consistent, tighter).
+checkable against the published optimal lengths). Heuristic: octile distance by default (the
+exact cost on an empty 8-connected grid; admissible and consistent, so lengths stay optimal);
+"euclidean" (the paper's eq. 2) is kept as a parameter, and the paper's comparisons
+(`bench paper`, the figures) use it.
 
-Speed: the open list is an indexed binary heap (one entry per cell, decrease-key in place, no
-stale entries) keyed on f with ties broken toward the larger g (the node deeper along its
-path, which on open maps walks straight to the goal instead of widening a plateau of equal f).
-The grid is padded with a blocked border so the inner loop has no bounds checks. The search
-kernel is resumable: it runs a bounded number of expansions and returns, so `should_stop`
-is polled between chunks without calling Python from compiled code.
+Speed (measured on the MovingAI maps, `rover-planner bench movingai`):
 
-The heap, tables and heuristics here are shared by the kernels of `bidirectional`, `jps` and
-`improved_astar`. numba's on-disk cache (`cache=True`) keys each kernel on its own module's
-source only, so after editing this file delete those modules' `__pycache__/*.nbi/*.nbc`
-(an installed release is safe: every file is new there).
+* Integer costs. g, h and f are int64 in units of 2^-32 cell (diagonal = ceil(sqrt 2 * 2^32)),
+  exact to far below the gap between two different path lengths (see `cost_units`). With
+  float sums of 1 and sqrt 2, f values that are equal in exact arithmetic differ in their last
+  bits, and the tie-break below almost never fires; with integers it fires on every plateau.
+* Ties on f go to the larger g (the node deeper along its path), so on an open map the search
+  walks straight to the goal instead of widening a plateau of equal f.
+* The open list is bucketed by f (ring of 1/64-cell buckets, O(1) push) with a small binary
+  heap for the current bucket only, which keeps the exact (f, g) order: A* with a consistent
+  heuristic pops f in non-decreasing order, so pushes land in the current or a later bucket.
+  Stale entries are skipped when popped (lazy deletion).
+* One uint8 array per cell (blocked / free / closed) with a blocked border, so the inner loop
+  has no bounds checks, and the four orthogonal neighbours' free bits decide the diagonals.
+* The kernel is resumable: it runs a bounded number of expansions and returns, so
+  `should_stop` is polled between chunks without calling Python from compiled code.
+
+The heap, tables and float heuristics here are shared by the kernels of `bidirectional`,
+`jps` and `improved_astar`. numba's on-disk cache (`cache=True`) keys each kernel on its own
+module's source only, so after editing this file delete those modules'
+`__pycache__/*.nbi/*.nbc` (an installed release is safe: every file is new there).
 """
 
 from __future__ import annotations
@@ -41,15 +53,20 @@ HEURISTICS = ("euclidean", "octile")
 class AStarParams:
     """Parameters of traditional A*.
 
-    `heuristic`: "euclidean" (paper eq. 2, default) or "octile" (the exact distance on an
-    empty 8-connected grid; expands fewer nodes, same optimal length).
+    `heuristic`: "octile" (default: the exact distance on an empty 8-connected grid, so the
+    tightest consistent one) or "euclidean" (the paper's eq. 2: same optimal length, more
+    nodes expanded; `PAPER_PARAMS`).
     """
 
-    heuristic: str = "euclidean"
+    heuristic: str = "octile"
 
     def __post_init__(self) -> None:
         if self.heuristic not in HEURISTICS:
             raise ValueError(f"heuristic must be one of {HEURISTICS}, got {self.heuristic!r}")
+
+
+#: the paper's traditional A* (sec. 3.1, Euclidean heuristic): the baseline of its comparisons
+PAPER_PARAMS = AStarParams(heuristic="euclidean")
 
 
 # --- helpers shared by the grid searches ----------------------------------------------------
@@ -208,42 +225,99 @@ def _heuristic(v, wp, gx, gy, octile):
     return math.sqrt(dx * dx + dy * dy)
 
 
-@njit(cache=True)
-def search_kernel(free, wp, goal, octile, weighted, height, weight,
-                  g, parent, closed, hf, hg, hv, state, budget):
-    """Run up to `budget` A* expansions.
+@njit(cache=True, inline="always")
+def heuristic_units(dx, dy, octile, unit, diag):
+    """Integer heuristic of a cell offset (dx, dy) in cost units (one cell = `unit`).
 
-    Returns 0 (budget used), 1 (goal closed), 2 (open list empty), 3 (heap full: grow, resume).
-    The open list is a binary heap with lazy deletion (an entry whose node is closed, or whose
-    g is stale, is skipped when popped). `state` = [heap size, expanded, computed].
-    When `weighted`, a move u->v costs step * (1 + weight * (height[u] + height[v]) / 20).
+    Octile: max * unit + min * (diag - unit), the exact cost on an empty grid with the integer
+    move costs `unit` and `diag`. Euclidean: floor(unit * sqrt(dx^2 + dy^2)).
     """
-    off, ca, cb, cost = neighbour_tables(wp)
+    dx = abs(dx)
+    dy = abs(dy)
+    if octile:
+        if dx > dy:
+            return dx * unit + dy * (diag - unit)
+        return dy * unit + dx * (diag - unit)
+    return np.int64(math.floor(unit * math.sqrt(dx * dx + dy * dy)))
+
+
+#: legal-move masks: bit 0..3 = the +x, -x, +y, -y neighbour is free; move k needs these bits
+#: (a diagonal needs both orthogonal neighbours: no corner cutting)
+_MOVE_NEEDS = (1, 2, 4, 8, 5, 9, 6, 10)
+
+
+@njit(cache=True)
+def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, shift, f_base,
+                  g, parent, hf, hg, hv, pf, pg, pv, pnext, head, state, budget):
+    """Run up to `budget` A* expansions on integer costs (int64, one cell = `unit` units).
+
+    `cell` (padded, flat, uint8): 0 blocked, 1 free and not closed, 2 closed (the kernel
+    closes cells in it). Moves cost `unit` (orthogonal) and `diag` (= ceil(sqrt 2 * unit));
+    when `weighted`, a move u->v costs round(step * (1 + weight * (height[u] + height[v]) / 20)),
+    never less than step, so the heuristic stays consistent.
+
+    Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
+    heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
+    `head` of linked lists (pool pf/pg/pv/pnext, freed slots reused), O(1) per push; only
+    the current bucket lives in a binary heap hf/hg/hv ordered by (f, larger g). Equal f is
+    exact equality with integer costs, so the tie toward the deeper node acts on every
+    plateau. Lazy deletion: a popped entry whose cell is closed or whose g is stale is skipped.
+
+    `state` = [heap size, expanded, computed, current bucket, pool entries pending,
+    pool top, free-slot list head]. Returns 0 (budget used), 1 (goal closed), 2 (open list
+    empty), 3 (heap or pool full: grow, resume).
+    """
+    off, _, _, _ = neighbour_tables(wp)
     mdx, mdy = move_deltas()
+    needs = np.array(_MOVE_NEEDS, dtype=np.int64)
     gx = goal % wp
     gy = goal // wp
+    unreached = np.iinfo(np.int64).max
+    mask = head.shape[0] - 1
     n = state[0]
     expanded = state[1]
     computed = state[2]
+    cur = state[3]
+    pending = state[4]
+    top = state[5]
+    free_slot = state[6]
     cap = hv.shape[0]
+    pool_cap = pv.shape[0]
     done = 0
     status = 0
     while True:
         if n == 0:
-            status = 2
-            break
+            if pending == 0:
+                status = 2
+                break
+            while head[cur & mask] == -1:
+                cur += 1
+        e = head[cur & mask]
+        if e != -1:  # the current bucket's pooled entries go into the heap first
+            while e != -1 and n < cap:
+                heap_push(hf, hg, hv, n, pf[e], pg[e], pv[e])
+                n += 1
+                pending -= 1
+                nxt = pnext[e]
+                pnext[e] = free_slot
+                free_slot = e
+                e = nxt
+            head[cur & mask] = e
+            if e != -1:
+                status = 3
+                break
         if done >= budget:
             status = 0
             break
-        if n + 8 > cap:
+        if n + 8 > cap or pool_cap - top < 8:
             status = 3
             break
         gtop = hg[0]
         u = heap_pop(hf, hg, hv, n)
         n -= 1
-        if closed[u] or gtop > g[u]:
+        if cell[u] == 2 or gtop > g[u]:
             continue
-        closed[u] = 1
+        cell[u] = 2
         expanded += 1
         done += 1
         if u == goal:
@@ -252,28 +326,50 @@ def search_kernel(free, wp, goal, octile, weighted, height, weight,
         gu = g[u]
         rx = u % wp - gx
         ry = u // wp - gy
+        free_bits = ((cell[u + 1] != 0) | ((cell[u - 1] != 0) << 1)
+                     | ((cell[u + wp] != 0) << 2) | ((cell[u - wp] != 0) << 3))
         for k in range(8):
+            if (free_bits & needs[k]) != needs[k]:
+                continue
             v = u + off[k]
-            if free[v] == 0 or closed[v]:
+            if cell[v] != 1:
                 continue
-            if k >= 4 and (free[u + ca[k]] == 0 or free[u + cb[k]] == 0):
-                continue
+            step = unit if k < 4 else diag
             if weighted:
-                ng = gu + cost[k] * (1.0 + weight * (height[u] + height[v]) * 0.05)
-            else:
-                ng = gu + cost[k]
+                step = np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
+            ng = gu + step
             gv = g[v]
-            if ng < gv:
-                if gv == np.inf:
-                    computed += 1
-                g[v] = ng
-                parent[v] = u
-                heap_push(hf, hg, hv, n, ng + heuristic_xy(rx + mdx[k], ry + mdy[k], octile),
-                          ng, v)
+            if ng >= gv:
+                continue
+            if gv == unreached:
+                computed += 1
+            g[v] = ng
+            parent[v] = u
+            f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
+            b = (f - f_base) >> shift
+            if b == cur:
+                heap_push(hf, hg, hv, n, f, ng, v)
                 n += 1
+            else:
+                if free_slot != -1:
+                    e = free_slot
+                    free_slot = pnext[e]
+                else:
+                    e = top
+                    top += 1
+                pf[e] = f
+                pg[e] = ng
+                pv[e] = v
+                pnext[e] = head[b & mask]
+                head[b & mask] = e
+                pending += 1
     state[0] = n
     state[1] = expanded
     state[2] = computed
+    state[3] = cur
+    state[4] = pending
+    state[5] = top
+    state[6] = free_slot
     return status
 
 
@@ -295,55 +391,113 @@ def trace_path(parent, wp, start, goal):
     return out
 
 
-class SearchState:
-    """Arrays of one resumable search on a padded grid of `n_cells` (plain Python holder)."""
+#: cost units per cell of the integer search costs (fixed point; see `cost_units`)
+UNIT_PER_CELL = 1 << 32
 
-    def __init__(self, n_cells: int, start: int, f_start: float):
-        self.g = np.full(n_cells, np.inf)
+
+def cost_units(n_cells: int, max_factor: float = 1.0) -> tuple[int, int]:
+    """Integer move costs (orthogonal, diagonal) of the fixed-point search, in cost units.
+
+    Orthogonal = `unit`, diagonal = ceil(sqrt 2 * unit) >= the true sqrt 2, so both heuristics
+    stay consistent exactly. `unit` is 2^32 per cell, less only when a path through all
+    `n_cells` cells with moves up to `max_factor` times their length could overflow int64.
+    Exactness: a path of a + b sqrt 2 cells costs a * unit + b * diag, above its true cost by
+    under b / unit cells; two paths whose true lengths differ, differ by at least
+    1 / (2.9 |b1 - b2|) cells (|p^2 - 2 q^2| >= 1 for integers p, q != 0), so while
+    |b1 - b2| < sqrt(unit / 2.9) (38 000 diagonals at 2^32: any 512x512 map) the integer
+    order is the true order and the optimum found is the true one.
+    """
+    bound = float(n_cells) * 1.5 * max(1.0, max_factor) + 1.0
+    unit = int(min(UNIT_PER_CELL, 2.0 ** 61 / bound))
+    if unit < 1:
+        raise ValueError(f"move costs up to {max_factor:g} x length overflow the integer search")
+    return unit, int(math.ceil(SQRT2 * unit))
+
+
+#: buckets of the open list per cell of f (a power of two; 1/64 cell measured best of 1/8..1/512)
+BUCKETS_PER_CELL = 64
+#: the ring's length cap (huge contour weights widen the buckets instead of lengthening it)
+MAX_BUCKETS = 1 << 16
+
+
+class SearchState:
+    """Arrays of one resumable search on a padded grid (plain Python holder).
+
+    `cell` is the padded free mask (0 blocked, 1 free), closed cells marked 2 by the kernel;
+    `g` in integer cost units (the int64 maximum marks a cell not reached yet); the heap
+    `hf` / `hg` / `hv` holds (f, g, cell) of the current bucket, the pool `pf` / `pg` / `pv` /
+    `pnext` the entries of later buckets, chained from `head` (a ring of `n_buckets`).
+    """
+
+    def __init__(self, cell: np.ndarray, start: int, f_start: int, n_buckets: int):
+        n_cells = cell.size
+        self.cell = cell
+        self.g = np.full(n_cells, np.iinfo(np.int64).max, dtype=np.int64)
         self.parent = np.empty(n_cells, dtype=np.int32)
-        self.closed = np.zeros(n_cells, dtype=np.uint8)
-        cap = max(256, n_cells // 8)
-        self.hf = np.empty(cap)
-        self.hg = np.empty(cap)
+        cap = max(256, n_cells // 32)
+        self.hf = np.empty(cap, dtype=np.int64)
+        self.hg = np.empty(cap, dtype=np.int64)
         self.hv = np.empty(cap, dtype=np.int32)
-        self.state = np.array([1, 0, 1], dtype=np.int64)
-        self.g[start] = 0.0
+        self.pf = np.empty(cap, dtype=np.int64)
+        self.pg = np.empty(cap, dtype=np.int64)
+        self.pv = np.empty(cap, dtype=np.int32)
+        self.pnext = np.empty(cap, dtype=np.int32)
+        self.head = np.full(n_buckets, -1, dtype=np.int32)
+        self.state = np.array([1, 0, 1, 0, 0, 0, -1], dtype=np.int64)
+        self.g[start] = 0
         self.parent[start] = start
-        self.hf[0], self.hg[0], self.hv[0] = f_start, 0.0, start
+        self.hf[0], self.hg[0], self.hv[0] = f_start, 0, start
 
     def grow(self) -> None:
-        """Double the heap's capacity, keeping its entries."""
-        n = int(self.state[0])
-        for name in ("hf", "hg", "hv"):
-            old = getattr(self, name)
-            new = np.empty(2 * len(old) + 16, dtype=old.dtype)
-            new[:n] = old[:n]
-            setattr(self, name, new)
+        """Double the capacity of the heap and of the pool, keeping their entries."""
+        n, top = int(self.state[0]), int(self.state[5])
+        for names, used in ((("hf", "hg", "hv"), n), (("pf", "pg", "pv", "pnext"), top)):
+            for name in names:
+                old = getattr(self, name)
+                new = np.empty(2 * len(old) + 16, dtype=old.dtype)
+                new[:used] = old[:used]
+                setattr(self, name, new)
 
 
 def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_expansions,
               algorithm: str, height=None, weight: float = 0.0) -> PlanResult:
-    """Shared driver of `astar` and `weighted-contour-astar` (optional contour `height` cost)."""
+    """Shared driver of `astar` and `weighted-contour-astar` (optional contour `height` cost).
+
+    `info["cost"]` is the path's cost in cells (the weighted cost when `height` is given).
+    """
     free, wp = padded_free(grid.occupied)
     s = padded_index(start[0], start[1], wp)
     t = padded_index(goal[0], goal[1], wp)
     octile = heuristic == "octile"
-    st = SearchState(free.size, s, _heuristic(s, wp, t % wp, t // wp, octile))
     weighted = height is not None
     h_flat = padded_values(height) if weighted else np.zeros(1)
+    max_factor = 1.0 + float(weight) * float(h_flat.max()) * 0.1 if weighted else 1.0
+    unit, diag = cost_units(free.size, max_factor)
+    tx, ty = t % wp, t // wp
+    f_start = int(heuristic_units(s % wp - tx, s // wp - ty, octile, unit, diag))
+    # bucket width 1 / BUCKETS_PER_CELL cell (wider if the ring would pass MAX_BUCKETS); one
+    # push raises f by at most a move's cost plus the heuristic's change (<= diag), so the
+    # ring spans that jump plus one bucket
+    shift = max(0, unit.bit_length() - 1 - int(math.log2(BUCKETS_PER_CELL)))
+    max_jump = int(math.ceil(diag * max_factor)) + 1 + diag
+    while (max_jump >> shift) + 2 > MAX_BUCKETS:
+        shift += 1
+    n_buckets = 1 << int((max_jump >> shift) + 2).bit_length()
+    st = SearchState(free, s, f_start, n_buckets)
     remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])
-        status = search_kernel(free, wp, t, octile, weighted, h_flat, float(weight),
-                               st.g, st.parent, st.closed,
-                               st.hf, st.hg, st.hv, st.state, chunk)
+        status = search_kernel(st.cell, wp, t, octile, weighted, h_flat, float(weight),
+                               unit, diag, shift, f_start, st.g, st.parent,
+                               st.hf, st.hg, st.hv, st.pf, st.pg, st.pv, st.pnext, st.head,
+                               st.state, chunk)
         expanded, computed = int(st.state[1]), int(st.state[2])
         if status == 1:
             path = trace_path(st.parent, wp, s, t)
             length = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
             return PlanResult(True, path, length, expanded, computed, 0.0, algorithm,
-                              {"cost": float(st.g[t])})
+                              {"cost": float(st.g[t]) / unit})
         if status == 2:
             return PlanResult.not_found(algorithm, expanded, computed, reason="no path")
         remaining -= expanded - before

@@ -20,7 +20,9 @@ Improved A* (the paper's rule, made complete):
 
 Weighted-contour A* (a principled variant): plain A* where a move u->v of length l costs
 l * (1 + w * (H(u) + H(v)) / 20), H the contour height, so with w = 0 it is traditional A*
-and larger w trades length for clearance. The Euclidean heuristic stays admissible.
+and larger w trades length for clearance. Its default heuristic is the octile distance (as
+`astar`): every move costs at least its length, so octile stays admissible and consistent, and
+the search shares `astar`'s integer costs, tie-break and bucketed open list.
 """
 
 from __future__ import annotations
@@ -62,11 +64,12 @@ class ImprovedAStarParams:
 @dataclass(frozen=True)
 class WeightedContourParams:
     """Parameters of weighted-contour A*: `weight` w >= 0 of the contour height in the move cost,
-    `influence_radius` (cells, > 0) of the contour map, `heuristic` as in A*."""
+    `influence_radius` (cells, > 0) of the contour map, `heuristic` "octile" (default) or
+    "euclidean", as in A*."""
 
     weight: float = 1.0
     influence_radius: float = 3.0
-    heuristic: str = "euclidean"
+    heuristic: str = "octile"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.weight) and self.weight >= 0):

@@ -11,9 +11,10 @@ and inf (blocked, never entered), the same start and goal, and time its whole ca
 flattens the weights each call; ours pads the grid each call: both pay their setup). We report
 its path's true length (diagonals sqrt 2) beside the scenario's optimum: it differs because it
 optimises another cost (longer where unit diagonals mislead it, shorter where it cuts corners,
-as in the 1-wide maze). Ours are timed through `planner.plan`,
-the public API, validation included. The heapq reference is the same exact search as `astar`
-in plain Python. Scenarios run longest first (the hardest); each is timed once.
+as in the 1-wide maze). Ours are timed through `planner.plan`, the public API, validation
+included. The target of issue 2 is `astar` within 1.5x of pyastar2d's median on every 512x512
+map; `ratio to pyastar2d` is that figure. The heapq reference is the same exact search as
+`astar-euclidean` in plain Python. Scenarios run longest first (the hardest); each is timed once.
 """
 
 from __future__ import annotations
@@ -27,17 +28,17 @@ from pathlib import Path
 import numpy as np
 
 from planner import GridMap, plan
-from planner.astar import AStarParams
+from planner.astar import PAPER_PARAMS
 from planner.astar_reference import reference_astar
 
 _LOG = logging.getLogger(__name__)
 
 DEFAULT_QUERIES = 10
-#: our searches: row label -> (algorithm, params); astar with the paper's Euclidean heuristic,
-#: astar-octile the same search with the tighter octile heuristic
+#: our searches: row label -> (algorithm, params); astar with its default octile heuristic,
+#: astar-euclidean the same search with the paper's Euclidean one (the `bench paper` baseline)
 OURS = {
     "astar": ("astar", None),
-    "astar-octile": ("astar", AStarParams(heuristic="octile")),
+    "astar-euclidean": ("astar", PAPER_PARAMS),
     "jps": ("jps", None),
     "bidirectional-astar": ("bidirectional-astar", None),
 }

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import plan
+from planner.astar import PAPER_PARAMS
 from rover_planner import benchutil
 
 _LOG = logging.getLogger(__name__)
@@ -128,11 +129,15 @@ def _measure(scenario_name: str, algorithm: str, runs: int, advance) -> Measurem
 
     sc = SCENARIOS[scenario_name]
     seeded = algorithm in _RANDOM
-    plan(sc.grid, sc.start, sc.goal, algorithm=algorithm, seed=0 if seeded else None)  # warm-up
+    # the paper's traditional A* uses the Euclidean heuristic (ours defaults to octile)
+    params = PAPER_PARAMS if algorithm == "astar" else None
+    plan(sc.grid, sc.start, sc.goal, algorithm=algorithm, seed=0 if seeded else None,
+         params=params)  # warm-up
     m = Measurement(scenario_name, algorithm, [], [], [], [])
     for i in range(runs):
         t0 = time.perf_counter()
-        r = plan(sc.grid, sc.start, sc.goal, algorithm=algorithm, seed=i if seeded else None)
+        r = plan(sc.grid, sc.start, sc.goal, algorithm=algorithm, seed=i if seeded else None,
+                 params=params)
         m.times_s.append(time.perf_counter() - t0)
         m.found.append(bool(r.found))
         m.computed.append(int(r.computed))

@@ -13,12 +13,16 @@ from typing import Callable
 import numpy as np
 
 from planner import GridMap, PlanResult, plan
+from planner.astar import PAPER_PARAMS
 
 _COLOURS = {
     "astar": "tab:blue", "improved-astar": "tab:red", "bidirectional-astar": "tab:purple",
     "apf": "tab:gray", "improved-apf": "tab:green", "fused": "tab:green",
     "rrt": "tab:orange", "aco": "tab:brown",
 }
+
+#: the paper's traditional A* (Euclidean heuristic; `astar` defaults to octile)
+_PAPER_ASTAR = {"params": PAPER_PARAMS}
 
 #: what `PlanResult.computed` counts, where it is not the paper's "nodes computed"
 _COUNTED = {"rrt": "samples drawn", "aco": "neighbour evaluations"}
@@ -175,7 +179,8 @@ def fig10(out_dir: Path) -> Path:
     """Fig. 10: traditional vs improved A*, lower-left start to upper-right goal."""
     return _compare(out_dir, "fig10", "Fig. 10: traditional vs improved A* (lower left to upper right)",
                     _scenario("paper-fig10"),
-                    [("astar", "(a) traditional A*", {}), ("improved-astar", "(b) improved A*", {})])
+                    [("astar", "(a) traditional A*", _PAPER_ASTAR),
+                     ("improved-astar", "(b) improved A*", {})])
 
 
 def fig11(out_dir: Path) -> Path:
@@ -184,7 +189,8 @@ def fig11(out_dir: Path) -> Path:
                     "Fig. 11: traditional vs improved A* (upper left to lower right; "
                     "paper: 106 vs 83 nodes computed)",
                     _scenario("paper-fig11"),
-                    [("astar", "(a) traditional A*", {}), ("improved-astar", "(b) improved A*", {})])
+                    [("astar", "(a) traditional A*", _PAPER_ASTAR),
+                     ("improved-astar", "(b) improved A*", {})])
 
 
 def fig13(out_dir: Path) -> Path:

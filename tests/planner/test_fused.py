@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from planner import GridMap, plan
+from planner.astar import PAPER_PARAMS
 from planner.fused import FusedParams, FusedPlanner, inflate, rasterise
 from planner.metrics import min_clearance, total_turning_angle
 from planner.obstacles import DynamicObstacle, random_obstacles
@@ -39,8 +40,9 @@ def test_statistics_over_200_seeded_random_maps():
     for seed in range(200):
         grid, start, goal, obs = random_world(seed)
         blocked = grid.occupied | rasterise(grid.shape, np.array(obs), ROBOT_R)
-        oracle = plan(GridMap(blocked), start, goal, "astar")
-        raw = plan(grid, start, goal, "astar")
+        # the paper's traditional A* (Euclidean) is the baseline the turning figures compare to
+        oracle = plan(GridMap(blocked), start, goal, "astar", params=PAPER_PARAMS)
+        raw = plan(grid, start, goal, "astar", params=PAPER_PARAMS)
         r = plan(grid, start, goal, "fused", obstacles=obs)
         if r.found:
             assert r.path[0].tolist() == list(map(float, start))

@@ -13,7 +13,8 @@ from scipy.sparse.csgraph import dijkstra
 
 from planner import (GoalOccupied, GoalOutOfBounds, GridMap, StartOccupied, StartOutOfBounds,
                      plan)
-from planner.astar import STOP_POLL_EXPANSIONS, AStarParams, grid_path_valid
+from planner.astar import (PAPER_PARAMS, STOP_POLL_EXPANSIONS, AStarParams, cost_units,
+                           grid_path_valid)
 from planner.improved_astar import ImprovedAStarParams, WeightedContourParams
 from planner.scenarios import SCENARIOS
 
@@ -72,10 +73,11 @@ def test_exact_searches_match_dijkstra_oracle_on_random_maps():
                 assert r.length == pytest.approx(want, abs=1e-9), (alg, s, t)
                 assert grid_path_valid(grid, r.path)
                 assert tuple(r.path[0]) == s and tuple(r.path[-1]) == t
-        r = plan(grid, s, t, algorithm="astar", params=AStarParams(heuristic="octile"))
+        r = plan(grid, s, t, algorithm="astar", params=PAPER_PARAMS)  # the paper's Euclidean
         assert r.found == math.isfinite(want)
         if r.found:
             assert r.length == pytest.approx(want, abs=1e-9)
+            assert r.info["cost"] == pytest.approx(want, abs=1e-6)
         found_count += math.isfinite(want)
     assert 100 < found_count < 300  # both outcomes were exercised
 
@@ -124,7 +126,7 @@ def test_exact_searches_match_scen_optimal_lengths(map_name):
 
 def test_fig11_improved_computes_fewer_nodes_than_traditional():
     sc = SCENARIOS["paper-fig11"]
-    trad = plan(sc.grid, sc.start, sc.goal, algorithm="astar")
+    trad = plan(sc.grid, sc.start, sc.goal, algorithm="astar", params=PAPER_PARAMS)
     imp = plan(sc.grid, sc.start, sc.goal, algorithm="improved-astar")
     assert trad.found and imp.found
     assert imp.computed < trad.computed
@@ -166,6 +168,7 @@ def test_hand_checked_lengths_and_counts():
     r = plan(grid, (0, 0), (4, 4), algorithm="astar")
     assert r.length == pytest.approx(4 * math.sqrt(2))
     assert r.expanded == 5  # straight down the diagonal, ties broken toward larger g
+    assert plan(grid, (0, 0), (4, 4), algorithm="astar", params=PAPER_PARAMS).expanded == 5
     r = plan(grid, (0, 0), (4, 1), algorithm="jps")
     assert r.length == pytest.approx(3 + math.sqrt(2))
     assert len(r.path) == 5
@@ -256,3 +259,73 @@ def test_every_paper_scenario_is_solvable_by_every_grid_search():
         assert lengths["astar"] == pytest.approx(lengths["jps"])
         assert lengths["astar"] == pytest.approx(lengths["bidirectional-astar"])
         assert lengths["improved-astar"] >= lengths["astar"] - 1e-9
+
+
+def test_astar_defaults_to_octile_and_the_paper_baseline_stays_euclidean():
+    assert AStarParams().heuristic == "octile" and PAPER_PARAMS.heuristic == "euclidean"
+    assert WeightedContourParams().heuristic == "octile"
+    sc = SCENARIOS["paper-fig11"]
+    octile = plan(sc.grid, sc.start, sc.goal, algorithm="astar")
+    euclid = plan(sc.grid, sc.start, sc.goal, algorithm="astar", params=PAPER_PARAMS)
+    assert octile.length == pytest.approx(euclid.length)
+    # the tighter heuristic expands fewer nodes; the paper's Fig. 11 count stays Euclidean's
+    assert octile.expanded < euclid.expanded
+    assert euclid.computed == 198
+
+
+def test_ties_on_an_open_plateau_walk_straight_to_the_goal():
+    # on an empty map every cell of the start-goal parallelogram has f equal to the optimum;
+    # exact (integer) ties broken toward the larger g expand only the cells of one path
+    grid = GridMap(np.zeros((60, 90), dtype=bool))
+    r = plan(grid, (0, 0), (89, 37), algorithm="astar")
+    assert r.length == pytest.approx(52 + 37 * math.sqrt(2))
+    assert r.expanded == 90
+    w = plan(grid, (0, 0), (89, 37), algorithm="weighted-contour-astar")
+    assert w.expanded == 90 and w.length == pytest.approx(r.length)
+
+
+def test_integer_costs_are_exact_and_the_ceiling_diagonal_is_not_shorter():
+    unit, diag = cost_units(514 * 514)
+    assert unit == 1 << 32 and diag >= math.sqrt(2) * unit and diag - math.sqrt(2) * unit < 1
+    small_unit, _ = cost_units(10, max_factor=1e17)  # huge weights shrink the unit
+    assert 1 <= small_unit < unit
+    with pytest.raises(ValueError):
+        cost_units(10 ** 6, max_factor=1e300)
+
+
+def test_exact_on_large_maps_across_resumes_and_growth(monkeypatch):
+    # polling `should_stop` every STOP_POLL_EXPANSIONS splits the search into resumed chunks;
+    # an open map under the Euclidean heuristic outgrows the open list's first arrays
+    import planner.astar as astar_module
+
+    grows = []
+    grow = astar_module.SearchState.grow
+    monkeypatch.setattr(astar_module.SearchState, "grow",
+                        lambda self: grows.append(1) or grow(self))
+    rng = np.random.default_rng(11)
+    occ = rng.random((160, 160)) < 0.25
+    occ[0, 0] = occ[159, 159] = False
+    open_occ = np.zeros((160, 160), dtype=bool)
+    for grid_occ, goal, params in ((occ, (159, 159), None), (open_occ, (159, 100), PAPER_PARAMS)):
+        grid = GridMap(grid_occ)
+        want = oracle_distances(grid_occ, (0, 0))[goal[1], goal[0]]
+        assert math.isfinite(want)
+        whole = plan(grid, (0, 0), goal, algorithm="astar", params=params)
+        polled = plan(grid, (0, 0), goal, algorithm="astar", params=params,
+                      should_stop=lambda: False)
+        for r in (whole, polled):
+            assert r.found and r.length == pytest.approx(want, abs=1e-9)
+            assert grid_path_valid(grid, r.path)
+        assert whole.expanded == polled.expanded and np.array_equal(whole.path, polled.path)
+        assert whole.expanded > STOP_POLL_EXPANSIONS  # the polled run did resume
+    assert grows  # the open list did grow
+
+
+def test_weighted_contour_with_a_huge_weight_is_still_valid_and_complete():
+    sc = SCENARIOS["paper-fig12b"]
+    a = plan(sc.grid, sc.start, sc.goal, algorithm="astar")
+    for weight in (1e3, 1e9):
+        w = plan(sc.grid, sc.start, sc.goal, algorithm="weighted-contour-astar",
+                 params=WeightedContourParams(weight=weight))
+        assert w.found and grid_path_valid(sc.grid, w.path)
+        assert w.length >= a.length - 1e-9
