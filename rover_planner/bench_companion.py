@@ -4,7 +4,8 @@ Rows (one run, side by side):
 1. replanning cycle on a 200 m x 200 m world at 0.25 m (800 x 800 cells) with 20 movers: one
    synthetic 72-sector OBSTACLE_DISTANCE folded into the world model, `FusedPlanner.update`
    with the tracked movers (the grid handed over every 5th cycle, as the loop does at 10 Hz
-   with grid_update_period_s 0.5), waypoints built and checked against the grid. Median, p99.
+   with grid_update_period_s 0.5), waypoints built and checked against the grid. Median, p99,
+   and how many cycles repaired the global path or ran the full global search.
 2. 100-item mission upload over loopback TCP to `rover-planner sim`: the companion's
    `MissionClient.upload` beside MAVProxy's `wp load` of the same mission (QGC WPL file) to
    the same mock in the same run (MAVProxy timed from its "Loaded 101 waypoints from" line to
@@ -85,6 +86,7 @@ def bench_cycle(n_cycles: int) -> dict:
     planner = None
     pose = start.copy()
     times = []
+    how = []     # per cycle: how the global path came about ("kept", "repaired", "full")
     for k in range(n_cycles):
         now = 0.1 * k
         movers[:, :2] += mv * 0.1
@@ -112,6 +114,7 @@ def bench_cycle(n_cycles: int) -> dict:
                                                max_items=30, turn_spacing_m=0.5)
             world.route_is_clear(np.vstack([pose, wps]), skip_m=0.5)
         times.append(time.perf_counter() - t0)
+        how.append(route.info.get("global", "kept"))
         if route.found and len(route.points) > 1:
             p = g0.cells_to_world(route.points)
             step = p[1] - pose
@@ -122,7 +125,8 @@ def bench_cycle(n_cycles: int) -> dict:
     return {"name": "companion replanning cycle, 200 m x 200 m at 0.25 m, 20 movers",
             "cycles": int(len(t)), "median_s": float(np.median(t)),
             "p95_s": float(np.percentile(t, 95)), "p99_s": float(np.percentile(t, 99)),
-            "max_s": float(t.max()), "target_p99_s": 0.05}
+            "max_s": float(t.max()), "target_p99_s": 0.05,
+            "global_repairs": how[5:].count("repaired"), "global_full": how[5:].count("full")}
 
 
 # --- 2. upload ------------------------------------------------------------------------------
@@ -181,6 +185,7 @@ def bench_upload(runs: int) -> list[dict]:
             t0 = time.perf_counter()
             mc.upload(items)
             times.append(time.perf_counter() - t0)
+        how.append(route.info.get("global", "kept"))
         mc.verify(items)
         link.close()
         ours = {"name": "mission upload 100 waypoints (+home), companion MissionClient",
@@ -246,8 +251,18 @@ def _mavproxy_wp_load(port: int, wpl: Path, tmp: Path) -> float | None:
 
 
 # --- 3. resources ---------------------------------------------------------------------------
+def _memory_breakdown(p) -> dict:
+    """What a process's RSS is made of (MB): file-backed pages (shared libraries, of which
+    libllvmlite, numba's LLVM) and anonymous memory; USS = pages no other process maps."""
+    full = p.memory_full_info()
+    llvm = sum(m.rss for m in p.memory_maps(grouped=True) if "libllvmlite" in m.path)
+    return {"rss_file_mb": full.shared / 2 ** 20, "rss_anon_mb": (full.rss - full.shared) / 2 ** 20,
+            "rss_llvmlite_mb": llvm / 2 ** 20, "uss_mb": full.uss / 2 ** 20}
+
+
 def bench_resources(seconds: float) -> dict:
-    """RSS and CPU of a companion driving the mock at speed-up 1 (10 Hz)."""
+    """RSS and CPU of a companion driving the mock at speed-up 1 (10 Hz): RSS median and max
+    over samples every 0.5 s after start-up, and what the RSS is made of at the end."""
     import psutil
 
     sim, ports = _start_sim("paper-dynamic-20", 1)
@@ -255,6 +270,7 @@ def bench_resources(seconds: float) -> dict:
         RP + ["companion", "--mavlink", f"tcp:127.0.0.1:{ports[0]}", "--goal-enu", "17,18",
               "--map", str(WORLDS / "paper-dynamic-20.toml"), "--no-zenoh", "--auto-arm"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    parts: dict = {}
     try:
         p = psutil.Process(comp.pid)
         time.sleep(min(8.0, seconds / 3))  # start-up (imports, JIT) is not the steady state
@@ -265,11 +281,15 @@ def bench_resources(seconds: float) -> dict:
             rss.append(p.memory_info().rss)
         cpu = p.cpu_percent(None)
         measured = time.monotonic() - t0
+        if comp.poll() is None:
+            parts = _memory_breakdown(p)
     finally:
         _stop(comp)
         _stop(sim)
     return {"name": "companion process at 10 Hz (speed-up 1, paper-dynamic-20 with map)",
-            "seconds": round(measured, 1), "rss_max_mb": max(rss) / 2 ** 20 if rss else math.nan,
+            "seconds": round(measured, 1), "rss_samples": len(rss),
+            "rss_median_mb": benchutil.median(rss) / 2 ** 20 if rss else math.nan,
+            "rss_max_mb": max(rss) / 2 ** 20 if rss else math.nan, **parts,
             "cpu_percent_of_core": cpu, "target_rss_mb": 150, "target_cpu_percent": 25}
 
 
@@ -286,7 +306,7 @@ def run(args) -> int:
                           benchutil.fmt_s(r.get("p99_s", r.get("p95_s", math.nan))),
                           f"{r.get('ratio_to_peer', float('nan')):.2f}"])
         else:
-            table.append([r["name"], f"RSS {r['rss_max_mb']:.0f} MB",
+            table.append([r["name"], f"RSS {r['rss_median_mb']:.0f} MB (max {r['rss_max_mb']:.0f})",
                           f"CPU {r['cpu_percent_of_core']:.0f} %", ""])
     benchutil.print_table("bench companion", ["series", "median", "p99 / p95", "ratio to peer"],
                           table)
