@@ -83,9 +83,9 @@ class WorldConfig:
     l_min: float = -2.0
     l_max: float = 2.0
     l_occupied: float = 0.5
-    decay_s: float = 30.0
-    arc_max_m: float = 9.0
-    arc_half_width_m: float = 0.1
+    decay_s: float = 600.0          # unseen cells fade to unknown (ray clearing removes ghosts in view)
+    join_max_m: float = 9.0         # hits of adjacent sectors within this range are joined ...
+    join_gap_m: float = 0.6         # ... when closer than this (2 * rover radius: no gap)
     cluster_gap_m: float = 0.5
     cluster_max_span_m: float = 1.5
     track_gate_m: float = 0.8
@@ -95,6 +95,7 @@ class WorldConfig:
     mover_clear_m: float = 0.3
     min_valid_fraction: float = 0.5   # a scan with fewer sectors of data does not count as fresh
     static_shadow_m: float = 0.5      # sensed hits this near the prior map / fence are not planned on
+    max_cells: int = 2_000_000        # the grid grows (pad_m a side) up to this many cells
     remove_movers: bool = False   # take confirmed movers out of the grid (planner sees them only as circles)
 
 
@@ -153,11 +154,11 @@ _RANGES = {
     "world.l_hit": (0.0, 10, False), "world.l_miss": (-10, 0.0, True),
     "world.l_min": (-50, 0.0, True), "world.l_max": (0.0, 50, False),
     "world.l_occupied": (-50, 50, True), "world.decay_s": (0.1, 1e6, True),
-    "world.arc_max_m": (0.0, 100, True), "world.arc_half_width_m": (0.0, 10, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
+    "world.join_max_m": (0.0, 100, True), "world.join_gap_m": (0.0, 10, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
     "world.track_gate_m": (0.01, 10, True), "world.track_timeout_s": (0.05, 60, True),
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
     "world.mover_clear_m": (0.0, 10, True), "world.min_valid_fraction": (0.0, 1.0, True),
-    "world.static_shadow_m": (0.0, 10, True),
+    "world.static_shadow_m": (0.0, 10, True), "world.max_cells": (1, 100_000_000, True),
     "loop.rate_hz": (0.1, 100, True), "loop.route_max_age_s": (0.01, 10, True),
     "loop.telemetry_max_age_s": (0.05, 60, True), "loop.lidar_max_age_s": (0.05, 60, True),
     "loop.goal_tolerance_m": (0.01, 100, True), "loop.deviation_m": (0.01, 100, True),

@@ -43,6 +43,7 @@ UINT16_MAX = 65535
 FRAME_BODY_FRD = 12
 NORTH_FRAMES = (0, 1)  # MAV_FRAME_GLOBAL, MAV_FRAME_LOCAL_NED: north aligned
 MIN_INCREMENT_DEG = 0.01  # at most 36 000 sectors in a full circle
+BEYOND_CELLS = 0.25       # hits are marked this far (cells) past the reading (`surface_points`)
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,7 @@ class Scan:
     increment_deg: float = 5.0
     table_m: np.ndarray | None = None      # per sector index 0..360/inc-1: reading m, NaN unusable
     table_nothing: np.ndarray | None = None
+    sector: np.ndarray | None = None       # sector index of each used sector
 
 
 def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
@@ -107,7 +109,97 @@ def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
     tnothing[:n_used] = nothing & valid
     return Scan(angle[valid], rng[valid], nothing[valid], min_cm / 100.0, max_cm / 100.0,
                 math.radians(inc_deg) / 2.0, int(close.sum()), int(bad.sum()),
-                ref_enu, offset_deg, inc_deg, table, tnothing)
+                ref_enu, offset_deg, inc_deg, table, tnothing, idx[valid])
+
+
+def nearest_angles(scan: Scan, tol_m: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Where on its wedge each hit sector's nearest surface lies, as ENU angles (rad).
+
+    A reading is the minimum range over the sector's wedge, so the surface it saw lies somewhere
+    on the arc at that range. Putting it on the centre line is wrong by up to half a sector
+    sideways: a wall seen at a grazing angle then lands far too near (5 deg sectors, wall 1.5 m
+    to the side and ahead at 5 deg: 1.0 m instead of 1.5 m). The neighbours say where it is: when
+    one neighbour reads shorter, the surface falls towards it, so the nearest point of this
+    wedge is on the edge it shares with that neighbour; when both read longer, the sector holds a
+    local minimum and its centre line is the best guess; when both read shorter (a concave
+    corner), both edges are returned. Returns (first, second) per hit sector, equal unless both
+    edges. Readings within `tol_m` of each other count as equal (a tie with one neighbour puts
+    the point on their shared edge).
+    """
+    hit = ~scan.nothing
+    sec = scan.sector[hit]
+    r = scan.range_m[hit]
+    a = scan.angle_rad[hit]
+    n = len(scan.table_m)
+    table = np.where(np.isnan(scan.table_m) | scan.table_nothing, np.inf, scan.table_m)
+    r_next = table[(sec + 1) % n]     # the next sector clockwise: ENU angle a - increment
+    r_prev = table[(sec - 1) % n]
+    hw = scan.half_width_rad
+    n_less, p_less = r_next < r - tol_m, r_prev < r - tol_m
+    n_tie = ~n_less & (r_next <= r + tol_m)
+    p_tie = ~p_less & (r_prev <= r + tol_m)
+    to_next = (n_less & ~p_less) | (~n_less & ~p_less & n_tie & ~p_tie)
+    to_prev = (p_less & ~n_less) | (~n_less & ~p_less & p_tie & ~n_tie)
+    first = np.where(to_next, a - hw, np.where(to_prev, a + hw, a))
+    both = n_less & p_less
+    first = np.where(both, a - hw, first)
+    second = np.where(both, a + hw, first)
+    return first, second
+
+
+def sector_points(scan: Scan, px: float, py: float, beyond_m: float = 0.0
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """One ENU point (x_m, y_m) per hit sector: its nearest surface point (`nearest_angles`;
+    the middle of the two edges' points where both are returned), `beyond_m` past the reading
+    along the ray (see `surface_points`)."""
+    hit = ~scan.nothing
+    first, second = nearest_angles(scan)
+    r = scan.range_m[hit] + beyond_m
+    x = px + r * 0.5 * (np.cos(first) + np.cos(second))
+    y = py + r * 0.5 * (np.sin(first) + np.sin(second))
+    return x, y
+
+
+def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max_m: float,
+                   step_m: float, beyond_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """ENU points (x_m, y_m) a scan saw occupied from the pose (px, py): each hit sector's
+    nearest point (`nearest_angles`), and the segments between the points of angularly adjacent
+    sectors that lie less than `join_gap_m` apart within `join_max_m` of the rover, sampled every
+    `step_m` (a gap narrower than the rover is no gap, and a 5 deg sector at range leaves holes
+    between the points of one wall that a planner would squeeze through). Points are taken
+    `beyond_m` past the reading along the ray: a surface point lies on the edge of its
+    obstacle, and one exactly on a cell boundary (a wall on a grid line) then marks the cell
+    behind the surface, not the free cell in front of it."""
+    hit = ~scan.nothing
+    r = scan.range_m[hit] + beyond_m
+    first, second = nearest_angles(scan)
+    ang = np.concatenate([first, second])
+    rr = np.concatenate([r, r])
+    xs, ys = [px + rr * np.cos(ang)], [py + rr * np.sin(ang)]
+    # chain per hit sector: its two points, then on to the next sector clockwise
+    sec = scan.sector[hit]
+    n = len(scan.table_m)
+    order = np.argsort(sec)
+    sec, r, first, second = sec[order], r[order], first[order], second[order]
+    # a sector's points run from its prev edge (second) to its next edge (first)
+    ax, ay = px + r * np.cos(second), py + r * np.sin(second)
+    bx, by = px + r * np.cos(first), py + r * np.sin(first)
+    segs = [(ax, ay, bx, by, r <= join_max_m)]
+    if len(sec) > 1:
+        nxt = np.roll(np.arange(len(sec)), -1)
+        adjacent = (sec[nxt] - sec) % n == 1
+        near = (r <= join_max_m) & (r[nxt] <= join_max_m)
+        segs.append((bx, by, ax[nxt], ay[nxt], adjacent & near))
+    for x0, y0, x1, y1, use in segs:
+        length = np.hypot(x1 - x0, y1 - y0)
+        use = use & (length > step_m) & (length < join_gap_m)
+        if not use.any():
+            continue
+        k = int(np.ceil(length[use].max() / step_m)) + 1
+        f = np.linspace(0.0, 1.0, k)[None, :]
+        xs.append((x0[use, None] + (x1 - x0)[use, None] * f).ravel())
+        ys.append((y0[use, None] + (y1 - y0)[use, None] * f).ravel())
+    return np.concatenate(xs), np.concatenate(ys)
 
 
 @dataclass
@@ -176,6 +268,8 @@ class WorldModel:
         self._sensed_hard = np.zeros(self.shape, dtype=bool)  # kept up to date per scan window
         self._near_static = np.zeros(self.shape, dtype=bool)
         self.tracks: list[Track] = []
+        self._priors: list[GridMap] = []    # kept to lay them again on a grown grid
+        self._fences: list[dict] = []
         self.last_block_m: tuple[float, float] | None = None  # where route_is_clear failed
         self.version = 0
         self.scans = 0
@@ -239,6 +333,7 @@ class WorldModel:
             grow = (grid.resolution - self.res) / 2.0 / self.res
             blocked = _dilate(blocked, _disk(grow + 1.0))
         self.static |= blocked
+        self._priors.append(grid)
         self._refresh_static()
 
     def add_fence(self, fence: dict) -> None:
@@ -261,7 +356,61 @@ class WorldModel:
         for cx, cy, r in fence.get("exclusion_circles", []):
             blocked |= (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
         self.static |= blocked
+        self._fences.append(fence)
         self._refresh_static()
+
+    def extent_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower-left, upper-right) corners of the grid in ENU metres."""
+        lo = np.array(self.origin)
+        return lo, lo + np.array([self.shape[1], self.shape[0]]) * self.res
+
+    def expanded(self, lo_m, hi_m) -> "WorldModel":
+        """A copy of this model on a grid grown (whole cells, same alignment) to also cover
+        the ENU box lo_m..hi_m: prior maps and fences laid again, sensed evidence, tracks,
+        counters and clocks carried over; new cells start unknown."""
+        old_lo, old_hi = self.extent_m()
+        lo = np.minimum(old_lo, np.asarray(lo_m, float))
+        hi = np.maximum(old_hi, np.asarray(hi_m, float))
+        pad_lo = np.ceil((old_lo - lo) / self.res - 1e-9).astype(int)
+        pad_hi = np.ceil((hi - old_hi) / self.res - 1e-9).astype(int)
+        origin = old_lo - pad_lo * self.res
+        shape = (self.shape[0] + pad_lo[1] + pad_hi[1], self.shape[1] + pad_lo[0] + pad_hi[0])
+        new = WorldModel((float(origin[0]), float(origin[1])), shape, self.cfg)
+        for grid in self._priors:
+            new.add_prior_map(grid)
+        for fence in self._fences:
+            new.add_fence(fence)
+        rs = slice(pad_lo[1], pad_lo[1] + self.shape[0])
+        cs = slice(pad_lo[0], pad_lo[0] + self.shape[1])
+        new.logodds[rs, cs] = self.logodds
+        new._sensed_hard = _dilate((new.logodds > self.cfg.l_occupied) & ~new._near_static,
+                                   new._hard_disk)
+        new.tracks = list(self.tracks)
+        new.scans, new.last_scan_s, new._last_decay_s = self.scans, self.last_scan_s, \
+            self._last_decay_s
+        new.counters = self.counters
+        new.version = self.version + 1
+        return new
+
+    def free_regions_reach_edge(self, blocked: np.ndarray, points_m) -> bool:
+        """True when, in `blocked` (a grid of this shape), the free cells connected
+        (8-neighbour) to each ENU point (or to the nearest free cell within 3 cells of it) reach
+        the grid's edge: a route between points not found on this grid may then lie beyond it.
+        False as soon as one point is walled in (or has no free cell near it)."""
+        labels, _ = ndimage.label(~blocked, structure=np.ones((3, 3), dtype=bool))
+        edge = np.unique(np.concatenate([labels[0, :], labels[-1, :], labels[:, 0],
+                                         labels[:, -1]]))
+        for x_m, y_m in points_m:
+            i, j = self._cells_of(x_m, y_m)
+            rs, cs = self._window(x_m, y_m, 3.5 * self.res)
+            sub = labels[rs, cs]
+            if not (sub > 0).any():
+                return False
+            jj, ii = np.nonzero(sub > 0)
+            k = int(np.argmin((jj + rs.start - int(j)) ** 2 + (ii + cs.start - int(i)) ** 2))
+            if sub[jj[k], ii[k]] not in edge:
+                return False
+        return True
 
     # --- sensing -------------------------------------------------------------------------
     def integrate(self, msg, pose_x_m: float, pose_y_m: float, yaw_enu_rad: float,
@@ -278,9 +427,8 @@ class WorldModel:
             return scan
         self._decay(now_s)
         # what the map said of each hit cell before this scan: free there means something moved in
-        hit = ~scan.nothing
-        hi_, hj_ = self._cells_of(pose_x_m + scan.range_m[hit] * np.cos(scan.angle_rad[hit]),
-                                  pose_y_m + scan.range_m[hit] * np.sin(scan.angle_rad[hit]))
+        hx, hy = sector_points(scan, pose_x_m, pose_y_m, self.res * BEYOND_CELLS)
+        hi_, hj_ = self._cells_of(hx, hy)
         on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
         was_free = np.zeros(len(hi_), dtype=bool)
         was_free[on] = self.logodds[hj_[on], hi_[on]] < 0.0
@@ -327,11 +475,9 @@ class WorldModel:
         miss = covered & np.where(nothing, r <= scan.max_range_m, r < reading - half_diag)
         lo = self.logodds[rs, cs]
         lo[miss] += cfg.l_miss
-        # hits: the point at the reading on each sector's centre line
-        hit = ~scan.nothing
-        hx = px + scan.range_m[hit] * np.cos(scan.angle_rad[hit])
-        hy = py + scan.range_m[hit] * np.sin(scan.angle_rad[hit])
-        hx, hy = self._arc_hits(scan, hx, hy, px, py)
+        # hits: where on each wedge the nearest surface lies, joined along walls
+        hx, hy = surface_points(scan, px, py, cfg.join_gap_m, cfg.join_max_m, self.res * 0.5,
+                                self.res * BEYOND_CELLS)
         hi_, hj_ = self._cells_of(hx, hy)
         on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
         hi_, hj_ = hi_[on], hj_[on]
@@ -348,29 +494,6 @@ class WorldModel:
         self.logodds[rs, cs] = lo
         self._refresh_hard(rs, cs)
         self.version += 1
-
-    def _arc_hits(self, scan: Scan, hx, hy, px: float, py: float):
-        """Hit points plus, for readings within `arc_max_m`, the arc of the sector's wedge at
-        the reading (at most `arc_half_width_m` either side of its centre line) (the reading is the minimum over the wedge, so something lies on
-        that arc): one point per 5 deg sector would leave holes in a wall that a planner
-        squeezes through. An arc covers only its own wedge, so it never closes a gap that a
-        neighbouring sector sees through. Farther readings keep the centre point only."""
-        hit = ~scan.nothing
-        ang = scan.angle_rad[hit]
-        rng = scan.range_m[hit]
-        near = rng <= self.cfg.arc_max_m
-        if not near.any():
-            return hx, hy
-        ang, rng = ang[near], rng[near]
-        # at most arc_half_width_m either side of the centre line: a full far wedge would
-        # swallow the budget gaps (2 r + 0.5 m) seen from a few metres away
-        half = np.minimum(scan.half_width_rad * 0.98, self.cfg.arc_half_width_m / rng)
-        n = int(np.ceil(2 * self.cfg.arc_half_width_m / (self.res * 0.5))) + 1
-        f = np.linspace(-1.0, 1.0, n)[None, :] * half[:, None]
-        a = ang[:, None] + f
-        x = px + rng[:, None] * np.cos(a)
-        y = py + rng[:, None] * np.sin(a)
-        return np.concatenate([hx, x.ravel()]), np.concatenate([hy, y.ravel()])
 
     def _refresh_hard(self, rs: slice, cs: slice) -> None:
         """Re-grow the sensed cells of the window rs x cs by the rover radius (the window of a
@@ -418,10 +541,10 @@ class WorldModel:
             return []
         order = np.argsort(scan.angle_rad[hit])
         ang = scan.angle_rad[hit][order]
-        rng = scan.range_m[hit][order]
         free = (np.zeros(len(order), dtype=bool) if was_free is None
                 else np.asarray(was_free, dtype=bool)[order])
-        pts = np.column_stack([px + rng * np.cos(ang), py + rng * np.sin(ang)])
+        hx, hy = sector_points(scan, px, py)
+        pts = np.column_stack([hx[order], hy[order]])
         gaps = np.hypot(*np.diff(np.vstack([pts, pts[:1]]), axis=0).T)
         # angular adjacency: consecutive sectors only (a missing sector splits a cluster)
         dang = np.diff(np.concatenate([ang, ang[:1] + 2 * np.pi]))
@@ -488,9 +611,23 @@ class WorldModel:
     def movers(self, now_s: float | None = None) -> list[Track]:
         """Tracks confirmed as moving: enough hits, speed over `mover_min_speed_mps`, and seen
         at least twice on cells the map knew as free (a wall whose nearest point slides along
-        with a passing rover never does)."""
+        with a passing rover mostly does not)."""
         return [t for t in self.tracks if t.hits >= self.cfg.mover_min_hits
-                and t.moved_in >= 2 and t.speed_mps >= self.cfg.mover_min_speed_mps]
+                and t.moved_in >= 2 and t.speed_mps >= self.cfg.mover_min_speed_mps
+                and self._isolated(t)]
+
+    def _isolated(self, t: Track) -> bool:
+        """True when little is occupied in the ring 0.25-0.75 m beyond the track's radius: a
+        mover stands apart, while the nearest point of a wall (which slides along it as the
+        rover passes, and may land on cells seen free) has the rest of the wall around it."""
+        inner, outer = t.r_m + 0.25, t.r_m + 0.75
+        rs, cs = self._window(t.x_m, t.y_m, outer)
+        if rs.start >= rs.stop or cs.start >= cs.stop:
+            return False
+        d = np.hypot(self.xs_m[cs][None, :] - t.x_m, self.ys_m[rs][:, None] - t.y_m)
+        ring = (d >= inner) & (d <= outer)
+        occ = self.static[rs, cs] | (self.logodds[rs, cs] > self.cfg.l_occupied)
+        return int(np.count_nonzero(occ & ring)) < max(3, int(0.04 * np.count_nonzero(ring)))
 
     # --- what the planner sees -----------------------------------------------------------
     def occupied(self) -> np.ndarray:

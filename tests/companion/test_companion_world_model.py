@@ -75,10 +75,12 @@ def test_hit_lands_in_the_right_enu_cell():
     # rover at origin facing east (ENU yaw 0): nose sector 0 sees 3 m -> obstacle at (3, 0)
     wm.integrate(scan_msg(ring(s0=300)), 0.0, 0.0, 0.0, now_s=0.0)
     assert wm.is_blocked_m(3.0, 0.0)
-    # sector 18 (right of an east-facing rover) points south
+    # sector 18 (right of an east-facing rover) points south; the surface at 2 m is the near
+    # edge of the obstacle, so the cell behind y = -2 m is blocked, not the free one before it
     wm2 = model()
     wm2.integrate(scan_msg(ring(s18=200)), 0.0, 0.0, 0.0, now_s=0.0)
-    assert wm2.is_blocked_m(0.0, -2.0)
+    assert wm2.is_blocked_m(0.0, -2.05)
+    assert not wm2.is_blocked_m(0.0, -1.95)
     assert not wm2.is_blocked_m(0.0, 2.0)
 
 
@@ -227,3 +229,82 @@ def test_incremental_hard_grid_matches_full_dilation():
         wm.integrate(scan_msg(circle_ring(3.0, -2.0 + 0.5 * t, 0.3)), 0.0, 0.0, 0.0, now_s=t)
     full = _dilate(wm.logodds > wm.cfg.l_occupied, wm._hard_disk)
     assert np.array_equal(wm.hard_grid(), wm._static_hard | full)
+
+
+def wall_ring(y_wall_m, x0_m, x1_m, px=0.0, py=0.0, yaw=0.0):
+    """OBSTACLE_DISTANCE distances for a horizontal wall segment y = y_wall_m, x in [x0, x1]:
+    min range over 11 rays per 5 deg wedge (edges included), as a real lidar bins it."""
+    d = ring()
+    for s in range(72):
+        best = math.inf
+        for k in np.linspace(-2.5, 2.5, 11):
+            a = yaw - math.radians(5 * s + k)
+            uy = math.sin(a)
+            if abs(uy) < 1e-12:
+                continue
+            t = (y_wall_m - py) / uy
+            x = px + t * math.cos(a)
+            if t > 0 and x0_m <= x <= x1_m:
+                best = min(best, t)
+        if best * 100 <= MAX_CM:
+            d[s] = int(round(best * 100))
+    return d
+
+
+def test_wall_at_a_grazing_angle_is_placed_where_it_is():
+    # a wall 1.5 m north of the rover, seen from 1 m to 10 m ahead (5-56 deg off the nose):
+    # a reading is the wedge's minimum, so a hit on the sector's centre line would land up to
+    # 0.5 m south of the wall; on the wedge edge the neighbour points to, it lands on it
+    wm = model()
+    wm.integrate(scan_msg(wall_ring(1.5, 1.0, 10.0)), 0.0, 0.0, 0.0, now_s=0.0)
+    occ = wm.occupied()
+    jj, ii = np.nonzero(occ)
+    ys, xs = wm.ys_m[jj], wm.xs_m[ii]
+    assert ys.size > 0
+    assert ys.min() >= 1.5 - wm.res, "a hit placed in front of the wall"
+    assert ys.max() <= 1.5 + wm.res
+    # driving along it, the wall fills in (a 5 deg sector cannot show a hole in a wall seen
+    # edge-on, so nothing is claimed there until the rover comes level with it)
+    for k in range(1, 17):
+        wm.integrate(scan_msg(wall_ring(1.5, 1.0, 10.0, px=0.5 * k)), 0.5 * k, 0.0, 0.0,
+                     now_s=0.1 * k)
+    jj, ii = np.nonzero(wm.occupied())
+    ys, xs = wm.ys_m[jj], wm.xs_m[ii]
+    assert ys.min() >= 1.5 - wm.res and ys.max() <= 1.5 + wm.res
+    covered = np.unique(np.floor(xs[(xs > 2.0) & (xs < 8.0)] / 0.5))
+    assert len(covered) == 12
+
+
+def test_head_on_wall_stays_on_the_centre_line():
+    # a reading that is a local minimum (both neighbours longer) keeps the centre line
+    from companion.world_model import nearest_angles
+
+    s = decode_obstacle_distance(scan_msg(wall_ring(3.0, -5.0, 5.0, yaw=math.pi / 2)),
+                                 yaw_enu_rad=math.pi / 2)
+    first, second = nearest_angles(s)
+    k = int(np.argmin(s.range_m[~s.nothing]))
+    assert first[k] == pytest.approx(math.pi / 2) and second[k] == pytest.approx(math.pi / 2)
+
+
+def test_expanded_grid_keeps_what_was_seen_and_the_prior_map():
+    occ = np.zeros((20, 20), dtype=bool)
+    occ[5:8, 5:8] = True                      # a 0.3 m block at (0.5..0.8, 0.5..0.8) m
+    wm = WorldModel((0.0, 0.0), (30, 40), WorldConfig())
+    wm.add_prior_map(GridMap(occ, 0.1, (0.0, 0.0)))
+    wm.integrate(scan_msg(ring(s0=200)), 1.0, 1.5, 0.0, now_s=0.0)   # a hit at (3.0, 1.5)
+    big = wm.expanded((-2.0, -1.0), (5.0, 3.0))
+    assert big.origin == pytest.approx((-2.0, -1.0))
+    assert big.shape == (40, 70)
+    for x, y in ((0.65, 0.65), (3.05, 1.55)):
+        assert big.is_blocked_m(x, y) and wm.is_blocked_m(x, y)
+    assert not big.is_blocked_m(-1.5, -0.5) and big.contains_m(4.9, 2.9)
+    assert np.array_equal(big.occupied()[10:40, 20:60], wm.occupied())
+
+
+def test_free_regions_reach_edge():
+    wm = WorldModel((0.0, 0.0), (50, 50), WorldConfig())
+    blocked = np.zeros((50, 50), dtype=bool)
+    blocked[20:31, 20] = blocked[20:31, 30] = blocked[20, 20:31] = blocked[30, 20:31] = True
+    inside, outside = (2.5, 2.5), (0.5, 0.5)
+    assert wm.free_regions_reach_edge(blocked, [outside, (4.5, 4.5)])
+    assert not wm.free_regions_reach_edge(blocked, [outside, inside])   # walled in
