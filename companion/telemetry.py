@@ -39,6 +39,7 @@ class Telemetry:
         self.home: Home | None = None
         self._gpi = None
         self._yaw_ned: float | None = None
+        self._yaw_rate_ned = 0.0
         self._yaw_stamp_s = -math.inf
         self.mode: str | None = None
         self.custom_mode: int | None = None
@@ -58,6 +59,7 @@ class Telemetry:
         """Forget pose and home (after an autopilot reboot)."""
         self._gpi = None
         self._yaw_ned = None
+        self._yaw_rate_ned = 0.0
         self._yaw_stamp_s = -math.inf
         self.home = None
 
@@ -71,6 +73,8 @@ class Telemetry:
 
     def _on_attitude(self, msg) -> None:
         self._yaw_ned = float(msg.yaw)
+        rate = float(msg.yawspeed)
+        self._yaw_rate_ned = rate if math.isfinite(rate) and abs(rate) < 20.0 else 0.0
         self._yaw_stamp_s = msg.time_boot_ms / 1000.0
         h = self._history
         if h and abs(h[-1].stamp_s - self._yaw_stamp_s) < 1e-6:  # same instant: better yaw
@@ -112,7 +116,11 @@ class Telemetry:
         vx, vy = ned_velocity_cms_to_enu_mps(g.vx, g.vy)
         stamp_s = g.time_boot_ms / 1000.0
         if self._yaw_ned is not None and abs(self._yaw_stamp_s - stamp_s) < 1.0:
-            yaw = ned_yaw_to_enu(self._yaw_ned)
+            # ATTITUDE and GLOBAL_POSITION_INT need not share an instant: carry the yaw to the
+            # position's stamp with the reported yaw rate (a turning rover at 1 rad/s turns
+            # 6 deg in 0.1 s, which would smear an 8 m hit sideways by 0.8 m)
+            dt = min(max(stamp_s - self._yaw_stamp_s, -0.5), 0.5)
+            yaw = ned_yaw_to_enu(self._yaw_ned + self._yaw_rate_ned * dt)
         else:
             yaw = hdg_cdeg_to_enu_yaw(g.hdg)
             if yaw is None:

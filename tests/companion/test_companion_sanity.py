@@ -1,4 +1,5 @@
-"""Values the link drops: NaN and out-of-range telemetry; bad connection strings and keys."""
+"""Values the link drops: NaN and out-of-range telemetry; bad connection strings and keys;
+how telemetry of different instants is put together."""
 
 import math
 
@@ -35,3 +36,21 @@ def test_signing_key_checked():
         parse_signing_key("zz" * 32)
     with pytest.raises(ValueError, match="32 bytes"):
         parse_signing_key("00" * 16)
+
+
+def test_yaw_is_carried_to_the_position_stamp():
+    # ATTITUDE at 1.00 s (heading north, turning clockwise at 1 rad/s), position at 1.10 s:
+    # the pose's yaw is the heading at 1.10 s (0.1 rad clockwise of north), not at 1.00 s
+    from companion.geodesy import Home
+    from companion.telemetry import Telemetry
+
+    class NoLink:
+        def on(self, name, handler):
+            pass
+
+    tel = Telemetry(NoLink())
+    tel.home = Home(-35.0, 149.0, 500.0)
+    tel._on_attitude(mav.MAVLink_attitude_message(1000, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    tel._on_gpi(mav.MAVLink_global_position_int_message(1100, -350000000, 1490000000, 500000,
+                                                        0, 0, 0, 0, 0))
+    assert tel.pose().yaw_rad == pytest.approx(math.pi / 2 - 0.1, abs=1e-9)
