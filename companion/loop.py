@@ -62,6 +62,7 @@ mavlink = ardupilotmega
 log = logging.getLogger(__name__)
 
 EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
+GROW_AFTER_S = 1.0   # the global search must fail this long (autopilot s) before the grid grows
 
 
 @dataclass
@@ -277,14 +278,11 @@ class Companion:
         self._no_route_since = None
         self._need_upload = "new goal"
         if self.world is not None and not self.world.contains_m(x_m, y_m):
-            pose = self.telemetry.pose()
-            pts = [(0.0, 0.0), self.goal_m] + ([(pose.x_m, pose.y_m)] if pose else [])
-            log.warning("goal outside the grid: rebuilding it (sensed map forgotten)")
-            old = self.world
-            self.world = WorldModel.around(pts, self.cfg.world)
-            if self.prior_map is not None:
-                self.world.add_prior_map(self.prior_map)
-            del old
+            pad = self.cfg.world.pad_m
+            goal = np.array(self.goal_m)
+            self.world = self.world.expanded(goal - pad, goal + pad)
+            log.warning("goal outside the grid: grown to %dx%d cells", self.world.shape[1],
+                        self.world.shape[0])
         self.planner = None
         self._event("goal", x_m=self.goal_m[0], y_m=self.goal_m[1])
 
@@ -505,6 +503,9 @@ class Companion:
             log.info("no route: %s %s", route.reason if route else "error",
                      route.info if route else "")
             reason = route.reason if route is not None else "planning error"
+            if (reason == "unreachable" and self._no_route_since is not None
+                    and now - self._no_route_since >= GROW_AFTER_S and self._grow_world(pose)):
+                return self._no_route(now, "grid grown")
             if route is not None and "goal" in str(route.info.get("why", "")):
                 # the goal cell is blocked: for good only when the static layers block it
                 # (map, fence); a mover standing on it will leave
@@ -559,6 +560,29 @@ class Companion:
             return None
         self._upload(wps, reason, to_goal)
         return None
+
+    def _grow_world(self, pose) -> bool:
+        """Grow the grid by `world.pad_m` a side (up to `world.max_cells`) when the global
+        search has failed for `GROW_AFTER_S` (a wall misjudged for a moment is no reason) but
+        the free space around both the rover and the goal reaches the grid's
+        edge: without a map the way round may lie beyond the grid first drawn around them. A
+        goal (or rover) walled in by what is known stays unreachable: no growth helps it."""
+        w = self.world
+        pad_m = max(self.cfg.world.pad_m, 10 * w.res)
+        pad = int(math.ceil(pad_m / w.res))
+        if (w.shape[0] + 2 * pad) * (w.shape[1] + 2 * pad) > self.cfg.world.max_cells:
+            return False
+        grid, _ = self._planning_inputs()
+        if not w.free_regions_reach_edge(grid.occupied, [(pose.x_m, pose.y_m), self.goal_m]):
+            return False
+        lo, hi = w.extent_m()
+        self.world = w.expanded(lo - pad_m, hi + pad_m)
+        self.planner = None
+        log.info("no way to the goal on the %dx%d grid, but free space reaches its edge: "
+                 "grown to %dx%d", w.shape[1], w.shape[0], self.world.shape[1],
+                 self.world.shape[0])
+        self._event("grid_grown", cols=self.world.shape[1], rows=self.world.shape[0])
+        return True
 
     def _clear_prefix_m(self, check) -> float:
         """Metres of the polyline `check` (rover first) that pass the route check (bisection)."""
