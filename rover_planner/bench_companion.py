@@ -185,7 +185,6 @@ def bench_upload(runs: int) -> list[dict]:
             t0 = time.perf_counter()
             mc.upload(items)
             times.append(time.perf_counter() - t0)
-        how.append(route.info.get("global", "kept"))
         mc.verify(items)
         link.close()
         ours = {"name": "mission upload 100 waypoints (+home), companion MissionClient",
