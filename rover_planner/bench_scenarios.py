@@ -45,7 +45,16 @@ class Scenario:
 
 
 def scenarios(seeds_dynamic: int = 6, seeds_open: int = 3) -> list[Scenario]:
-    """The suite: static worlds, 20 movers x seeds, narrow passages, Fig. 14, fence, unreachable."""
+    """The suite: 23 worlds, the random-mover ones x seeds (30 scenarios by default).
+
+    Static worlds (open field, maze, grid-file rooms, warehouse aisles, a seeded clutter field,
+    a U-shaped dead end on the straight line, doorways, a goal 0.6 m from a wall), narrow
+    passages (1.2 m gaps, lanes of 1.6-2.5 m, a pillar grid), fences (an inclusion fence, one
+    with a no-go notch the range sensor cannot see), Fig. 14's ringed goal, 20 movers
+    (`paper-dynamic-20` x `seeds_dynamic`, `movers-20-open` x `seeds_open`, 20 movers crossing
+    the straight line) and four unreachable goals (walled in, closed ring, inside a block,
+    outside the fence). The header of each world file says what it tests.
+    """
     out = [Scenario("open-field", "open-field", "static"),
            Scenario("corridor", "corridor", "narrow + 1 mover"),
            Scenario("narrow", "narrow", "narrow passage"),
@@ -58,9 +67,20 @@ def scenarios(seeds_dynamic: int = 6, seeds_open: int = 3) -> list[Scenario]:
             for s in range(1, seeds_dynamic + 1)]
     out += [Scenario(f"movers-20-open s{s}", "movers-20-open", "20 movers", s)
             for s in range(1, seeds_open + 1)]
+    out += [Scenario("warehouse", "warehouse", "shelf aisles + forklift"),
+            Scenario("clutter-field", "clutter-field", "seeded clutter"),
+            Scenario("trap-u", "trap-u", "U dead end (local minimum)"),
+            Scenario("doorways", "doorways", "1.2 m doors"),
+            Scenario("pillars", "pillars", "pillar grid, 1.2 m gaps"),
+            Scenario("zigzag-long", "zigzag-long", "long switchbacks"),
+            Scenario("goal-near-wall", "goal-near-wall", "goal 0.6 m from a wall"),
+            Scenario("fence-notch", "fence-notch", "fence notch in the way"),
+            Scenario("crossing-20", "crossing-20", "20 crossing movers")]
     out += [Scenario("unreachable", "unreachable", "goal walled in", reachable=False),
             Scenario("unreachable-ring", "unreachable-ring", "closed ring", reachable=False),
             Scenario("unreachable-inside", "unreachable-inside", "goal in a block",
+                     reachable=False),
+            Scenario("goal-outside-fence", "goal-outside-fence", "goal outside the fence",
                      reachable=False)]
     return out
 
