@@ -25,7 +25,7 @@ Example (the defaults)::
     resolution_m = 0.1
     pad_m = 8.0                   # without a map or fence: grid reaches this far beyond rover and goal
     rover_radius_m = 0.3
-    margin_m = 0.1                # planning inflation = rover_radius_m + margin_m
+    margin_m = 0.15               # planning inflation = rover_radius_m + margin_m
     ...
 """
 
@@ -77,7 +77,7 @@ class WorldConfig:
     resolution_m: float = 0.1
     pad_m: float = 8.0
     rover_radius_m: float = 0.3
-    margin_m: float = 0.1
+    margin_m: float = 0.15
     l_hit: float = 1.0
     l_miss: float = -0.6
     l_min: float = -2.0
@@ -115,6 +115,10 @@ class LoopConfig:
     unreachable_after_s: float = 8.0
     blocked_give_up_s: float = 120.0
     grid_update_period_s: float = 0.5
+    sensor_warmup_s: float = 1.0      # scans for this long before driving (start, sensor back)
+    mover_horizon_s: float = 1.5      # stop while a mover will come within mover_stop_m this soon (0: off)
+    mover_stop_m: float = 0.25
+    mover_clear_s: float = 0.5        # ... and resume once none has for this long
     auto_arm: bool = False
 
 
@@ -165,7 +169,9 @@ _RANGES = {
     "loop.deviation_horizon_m": (0.1, 1000, True), "loop.min_upload_interval_s": (0.0, 60, True),
     "loop.end_margin_m": (0.0, 100, True), "loop.unreachable_after_s": (0.0, 3600, True),
     "loop.blocked_give_up_s": (0.0, 36000, True),
-    "loop.grid_update_period_s": (0.0, 60, True),
+    "loop.grid_update_period_s": (0.0, 60, True), "loop.mover_horizon_s": (0.0, 60, True),
+    "loop.sensor_warmup_s": (0.0, 60, True),
+    "loop.mover_stop_m": (0.0, 10, True), "loop.mover_clear_s": (0.0, 60, True),
 }
 
 

@@ -12,8 +12,9 @@ Each cycle:
 1. fail-safes: telemetry older than `telemetry_max_age_s` or no range scan for
    `lidar_max_age_s` (a scan with data in fewer than `world.min_valid_fraction` of its
    sectors does not count: the rover is blind) -> HOLD and a STATUSTEXT naming the reason;
-   resumes (re-upload, AUTO) when fresh again.
-2. goal reached (within `goal_tolerance_m`) -> HOLD, exit 0.
+   resumes (re-upload, AUTO) when fresh again, after `sensor_warmup_s` of scans.
+2. goal reached (within `goal_tolerance_m`) -> HOLD, exit 0; a tracked mover about to come
+   within `mover_stop_m` of the rover (`Companion._mover_guard`) -> HOLD until it has passed.
 3. `FusedPlanner.update` on the current world (the inflated grid is handed over every
    `grid_update_period_s`, or at once when the route in use is blocked).
 4. the route is stamped with the autopilot time at which it was planned; it is dropped
@@ -62,6 +63,7 @@ mavlink = ardupilotmega
 log = logging.getLogger(__name__)
 
 EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
+MOVER_GUARD_RANGE_M = 6.0   # movers farther than this are left to the planner
 GROW_AFTER_S = 1.0   # the global search must fail this long (autopilot s) before the grid grows
 
 
@@ -130,6 +132,8 @@ class Companion:
         self.holding_reason: str | None = None
         self._hold_sent = False
         self._no_route_since: float | None = None
+        self._mover_clear_since: float | None = None
+        self._seeing_since: float | None = None
         self._blocked_since: float | None = None
         self._last_grid_s = -math.inf
         self._last_forced_replan_s = -math.inf
@@ -448,7 +452,15 @@ class Companion:
             return None
         last_scan = self.world.last_scan_s
         if last_scan is None or now - last_scan > lc.lidar_max_age_s:
+            self._seeing_since = None
             self.hold("range sensor stale")
+            return None
+        if self._seeing_since is None:
+            self._seeing_since = last_scan
+        if now - self._seeing_since < lc.sensor_warmup_s:
+            # a map of one scan knows no free space yet, so nothing can be told moving: wait
+            # for a few scans before driving (at start and after the sensor was lost)
+            self.hold("range sensor warming up")
             return None
         dist = math.hypot(self.goal_m[0] - pose.x_m, self.goal_m[1] - pose.y_m)
         if dist <= lc.goal_tolerance_m:
@@ -456,7 +468,47 @@ class Companion:
             self.control.say("rover-planner: goal reached", mavlink.MAV_SEVERITY_INFO)
             self._event("goal_reached", x_m=pose.x_m, y_m=pose.y_m)
             return EXIT_REACHED
+        if self._mover_guard(pose, now):
+            return None
         return self._plan_and_upload(pose, now)
+
+    def _mover_guard(self, pose, now: float) -> bool:
+        """Stop (HOLD) while a tracked mover will come within `loop.mover_stop_m` of the
+        rover's edge in the next `loop.mover_horizon_s`, at constant velocities (the rover's
+        own from telemetry); resume once none has for `loop.mover_clear_s`. The planner already
+        steers round movers; this is the last line for one that cuts in faster than a route can
+        be changed and uploaded, and a stopped rover is the safe state. True while holding."""
+        lc = self.cfg.loop
+        if lc.mover_horizon_s <= 0:
+            return False
+        w = self.world
+        threat = None
+        for t in w.movers():
+            px, py = t.x_m - pose.x_m, t.y_m - pose.y_m
+            if math.hypot(px, py) > MOVER_GUARD_RANGE_M:
+                continue
+            vx, vy = t.vx_mps - pose.vx_mps, t.vy_mps - pose.vy_mps
+            vv = vx * vx + vy * vy
+            tc = 0.0 if vv < 1e-9 else min(max(-(px * vx + py * vy) / vv, 0.0), lc.mover_horizon_s)
+            gap = math.hypot(px + vx * tc, py + vy * tc) - t.r_m - w.cfg.rover_radius_m
+            closing = px * vx + py * vy < 0.0
+            if gap < lc.mover_stop_m and (closing or gap < 0.0):
+                threat = (t, gap, tc)
+                break
+        if threat is not None:
+            self._mover_clear_since = None
+            if self.holding_reason != "mover closing in":
+                t, gap, tc = threat
+                log.info("mover at (%.1f, %.1f) moving (%.2f, %.2f) m/s comes within %.2f m in "
+                         "%.1f s: stop", t.x_m, t.y_m, t.vx_mps, t.vy_mps, gap, tc)
+            self.hold("mover closing in")
+            return True
+        if self.holding_reason == "mover closing in":
+            if self._mover_clear_since is None:
+                self._mover_clear_since = now
+            if now - self._mover_clear_since < lc.mover_clear_s:
+                return True
+        return False
 
     def _planning_inputs(self):
         world = self.world
