@@ -15,12 +15,14 @@ Speed (measured on the MovingAI maps, `rover-planner bench movingai`):
   bits, and the tie-break below almost never fires; with integers it fires on every plateau.
 * Ties on f go to the larger g (the node deeper along its path), so on an open map the search
   walks straight to the goal instead of widening a plateau of equal f.
-* The open list is bucketed by f (ring of 1/64-cell buckets, O(1) push) with a small binary
-  heap for the current bucket only, which keeps the exact (f, g) order: A* with a consistent
-  heuristic pops f in non-decreasing order, so pushes land in the current or a later bucket.
-  Stale entries are skipped when popped (lazy deletion).
-* One uint8 array per cell (blocked / free / closed) with a blocked border, so the inner loop
-  has no bounds checks, and the four orthogonal neighbours' free bits decide the diagonals.
+* The open list is bucketed by f (ring of 1/64-cell buckets, O(1) push) with a small sorted
+  array for the current bucket only, which keeps the exact (f, g) order: A* with a consistent
+  heuristic pops f in non-decreasing order, so pushes land in the current or a later bucket,
+  and under octile costs a push into the current bucket always goes on top (see
+  `search_kernel`). Stale entries are skipped when popped (lazy deletion).
+* One array per cell, g itself (negative = blocked; no closed set: with a consistent heuristic
+  an expanded cell's g is final, so no move relaxes it), with a blocked border, so the inner
+  loop has no bounds checks; the four orthogonal neighbours' free bits decide the diagonals.
 * The kernel is resumable: it runs a bounded number of expansions and returns, so
   `should_stop` is polled between chunks without calling Python from compiled code.
 
@@ -241,31 +243,57 @@ def heuristic_units(dx, dy, octile, unit, diag):
     return np.int64(math.floor(unit * math.sqrt(dx * dx + dy * dy)))
 
 
+#: g of a blocked cell in `search_kernel` (any negative value: free cells have g >= 0)
+BLOCKED = -1
+
 #: legal-move masks: bit 0..3 = the +x, -x, +y, -y neighbour is free; move k needs these bits
 #: (a diagonal needs both orthogonal neighbours: no corner cutting)
 _MOVE_NEEDS = (1, 2, 4, 8, 5, 9, 6, 10)
 
 
+@njit(cache=True, inline="always")
+def stack_insert(hf, hg, hv, n, f, gval, v):
+    """Insert (f, g, v) into hf/hg/hv[:n], kept sorted best-last (smallest f, then larger g,
+    at index n - 1); walks down from the top, so an entry at least as good as the top costs
+    O(1). The caller grows the arrays."""
+    j = n
+    while j > 0 and _before(hf[j - 1], hg[j - 1], f, gval):
+        hf[j] = hf[j - 1]
+        hg[j] = hg[j - 1]
+        hv[j] = hv[j - 1]
+        j -= 1
+    hf[j] = f
+    hg[j] = gval
+    hv[j] = v
+
+
 @njit(cache=True)
-def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, shift, f_base,
+def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift, f_base,
                   g, parent, hf, hg, hv, pf, pg, pv, pnext, head, state, budget):
     """Run up to `budget` A* expansions on integer costs (int64, one cell = `unit` units).
 
-    `cell` (padded, flat, uint8): 0 blocked, 1 free and not closed, 2 closed (the kernel
-    closes cells in it). Moves cost `unit` (orthogonal) and `diag` (= ceil(sqrt 2 * unit));
+    `g` (padded, flat) is the one array per cell: `BLOCKED` (< 0) for an obstacle or the
+    border, the int64 maximum for a free cell not reached yet, else the best cost so far.
+    No closed set: the heuristic is consistent, so an expanded cell's g is final and no later
+    move improves it (the relaxation test `ng < g[v]` skips it, and skips blocked cells), and
+    each cell is expanded once (only its entry with the final g is not stale). Moves cost
+    `unit` (orthogonal) and `diag` (= ceil(sqrt 2 * unit));
     when `weighted`, a move u->v costs round(step * (1 + weight * (height[u] + height[v]) / 20)),
     never less than step, so the heuristic stays consistent.
 
     Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
     heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
     `head` of linked lists (pool pf/pg/pv/pnext, freed slots reused), O(1) per push; only
-    the current bucket lives in a binary heap hf/hg/hv ordered by (f, larger g). Equal f is
-    exact equality with integer costs, so the tie toward the deeper node acts on every
-    plateau. Lazy deletion: a popped entry whose cell is closed or whose g is stale is skipped.
+    the current bucket lives in hf/hg/hv, an array sorted best-last (`stack_insert`), popped
+    from its end. With the octile heuristic and unit costs a move raises f by 0 or by at least
+    2 - sqrt 2 cells (> a bucket), so every push into the current bucket has the popped f and
+    lands on top at once; a binary heap there cost 2-3x more (measured). Equal f is exact
+    equality with integer costs, so the tie toward the deeper node acts on every plateau.
+    Lazy deletion: a popped entry whose g is stale is skipped.
 
-    `state` = [heap size, expanded, computed, current bucket, pool entries pending,
+    `state` = [current bucket size, expanded, computed, current bucket, pool entries pending,
     pool top, free-slot list head]. Returns 0 (budget used), 1 (goal closed), 2 (open list
-    empty), 3 (heap or pool full: grow, resume).
+    empty), 3 (bucket array or pool full: grow, resume).
     """
     off, _, _, _ = neighbour_tables(wp)
     mdx, mdy = move_deltas()
@@ -293,9 +321,9 @@ def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, 
             while head[cur & mask] == -1:
                 cur += 1
         e = head[cur & mask]
-        if e != -1:  # the current bucket's pooled entries go into the heap first
+        if e != -1:  # the current bucket's pooled entries go into the sorted stack first
             while e != -1 and n < cap:
-                heap_push(hf, hg, hv, n, pf[e], pg[e], pv[e])
+                stack_insert(hf, hg, hv, n, pf[e], pg[e], pv[e])
                 n += 1
                 pending -= 1
                 nxt = pnext[e]
@@ -312,12 +340,11 @@ def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, 
         if n + 8 > cap or pool_cap - top < 8:
             status = 3
             break
-        gtop = hg[0]
-        u = heap_pop(hf, hg, hv, n)
         n -= 1
-        if cell[u] == 2 or gtop > g[u]:
+        gtop = hg[n]
+        u = hv[n]
+        if gtop > g[u]:
             continue
-        cell[u] = 2
         expanded += 1
         done += 1
         if u == goal:
@@ -326,20 +353,18 @@ def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, 
         gu = g[u]
         rx = u % wp - gx
         ry = u // wp - gy
-        free_bits = ((cell[u + 1] != 0) | ((cell[u - 1] != 0) << 1)
-                     | ((cell[u + wp] != 0) << 2) | ((cell[u - wp] != 0) << 3))
+        free_bits = ((g[u + 1] >= 0) | ((g[u - 1] >= 0) << 1)
+                     | ((g[u + wp] >= 0) << 2) | ((g[u - wp] >= 0) << 3))
         for k in range(8):
             if (free_bits & needs[k]) != needs[k]:
                 continue
             v = u + off[k]
-            if cell[v] != 1:
-                continue
             step = unit if k < 4 else diag
             if weighted:
                 step = np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
             ng = gu + step
             gv = g[v]
-            if ng >= gv:
+            if ng >= gv:  # blocked (gv < 0), expanded, or no better
                 continue
             if gv == unreached:
                 computed += 1
@@ -348,7 +373,7 @@ def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, 
             f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
             b = (f - f_base) >> shift
             if b == cur:
-                heap_push(hf, hg, hv, n, f, ng, v)
+                stack_insert(hf, hg, hv, n, f, ng, v)
                 n += 1
             else:
                 if free_slot != -1:
@@ -371,6 +396,16 @@ def search_kernel(cell, wp, goal, octile, weighted, height, weight, unit, diag, 
     state[5] = top
     state[6] = free_slot
     return status
+
+
+@njit(cache=True)
+def initial_g(free):
+    """The kernel's g array of a padded flat free mask: unreached (int64 max) or `BLOCKED`."""
+    g = np.empty(free.size, dtype=np.int64)
+    unreached = np.iinfo(np.int64).max
+    for i in range(free.size):
+        g[i] = unreached if free[i] else BLOCKED
+    return g
 
 
 @njit(cache=True)
@@ -423,16 +458,15 @@ MAX_BUCKETS = 1 << 16
 class SearchState:
     """Arrays of one resumable search on a padded grid (plain Python holder).
 
-    `cell` is the padded free mask (0 blocked, 1 free), closed cells marked 2 by the kernel;
-    `g` in integer cost units (the int64 maximum marks a cell not reached yet); the heap
+    `g` per padded cell in integer cost units (`BLOCKED` for obstacles and the border, the
+    int64 maximum for a free cell not reached yet); the sorted array
     `hf` / `hg` / `hv` holds (f, g, cell) of the current bucket, the pool `pf` / `pg` / `pv` /
     `pnext` the entries of later buckets, chained from `head` (a ring of `n_buckets`).
     """
 
-    def __init__(self, cell: np.ndarray, start: int, f_start: int, n_buckets: int):
-        n_cells = cell.size
-        self.cell = cell
-        self.g = np.full(n_cells, np.iinfo(np.int64).max, dtype=np.int64)
+    def __init__(self, free: np.ndarray, start: int, f_start: int, n_buckets: int):
+        n_cells = free.size
+        self.g = initial_g(free)
         self.parent = np.empty(n_cells, dtype=np.int32)
         cap = max(256, n_cells // 32)
         self.hf = np.empty(cap, dtype=np.int64)
@@ -449,7 +483,7 @@ class SearchState:
         self.hf[0], self.hg[0], self.hv[0] = f_start, 0, start
 
     def grow(self) -> None:
-        """Double the capacity of the heap and of the pool, keeping their entries."""
+        """Double the capacity of the current bucket's array and of the pool, keeping entries."""
         n, top = int(self.state[0]), int(self.state[5])
         for names, used in ((("hf", "hg", "hv"), n), (("pf", "pg", "pv", "pnext"), top)):
             for name in names:
@@ -488,7 +522,7 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])
-        status = search_kernel(st.cell, wp, t, octile, weighted, h_flat, float(weight),
+        status = search_kernel(wp, t, octile, weighted, h_flat, float(weight),
                                unit, diag, shift, f_start, st.g, st.parent,
                                st.hf, st.hg, st.hv, st.pf, st.pg, st.pv, st.pnext, st.head,
                                st.state, chunk)
