@@ -35,8 +35,29 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every available subcommand."""
+def _chosen_command(argv: list[str]) -> str | None:
+    """The subcommand named on the command line (first word that is not a top-level option),
+    or None when there is none or it is not a known subcommand."""
+    skip = False
+    for word in argv:
+        if skip:
+            skip = False
+        elif word == "--log-level":
+            skip = True
+        elif word == "--":
+            continue
+        elif not word.startswith("-"):
+            return word if word in SUBCOMMANDS else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full argument parser with every available subcommand.
+
+    `only`: import just that subcommand's module; the others are listed by name and help
+    (enough for `--help` and for argparse's choice check) without importing them, so a
+    `rover-planner companion` process does not hold the mock, the bench or the zenoh viewer.
+    """
     parser = _Parser(prog="rover-planner",
                      description="Companion-computer path planner for MAVLink ground rovers.")
     parser.add_argument("--log-level", default="WARNING",
@@ -44,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="logging level (default WARNING)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (module_name, help_text) in SUBCOMMANDS.items():
+        if only is not None and name != only:
+            sub.add_parser(name, help=help_text, description=help_text)
+            continue
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
@@ -58,8 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=_chosen_command(words))
+    args = parser.parse_args(words)
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
