@@ -91,6 +91,19 @@ class _Stop(Exception):
     pass
 
 
+def _skip_mavlink1_all_dialect() -> None:
+    """Keep `pymavlink.mavutil` from importing the MAVLink 1 "all" dialect (about 6 MB).
+
+    mavutil imports it unconditionally, only as a packaging aid, inside a try/except so that
+    installs without it work; the companion speaks MAVLink 2 with ardupilotmega only. A None
+    entry in `sys.modules` makes that one import fail the way a missing module does. Done in
+    this process only (not on `import companion`), before anything imports mavutil.
+    """
+    name = "pymavlink.dialects.v10.all"
+    if "pymavlink.mavutil" not in sys.modules:
+        sys.modules.setdefault(name, None)
+
+
 def _merge_run_settings(args, rs) -> None:
     """Fill flags not given on the command line from the config file's [run] table."""
     from rover_planner.cli import CliError
@@ -187,6 +200,7 @@ def run(args) -> int:
     """Run the companion; returns the exit code of the contract."""
     from rover_planner.cli import CliError
 
+    _skip_mavlink1_all_dialect()
     from companion.config import ConfigError
     from companion.run_config import load_companion_file
     from companion.link import Link, LinkError, parse_signing_key
