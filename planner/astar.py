@@ -251,6 +251,26 @@ BLOCKED = -1
 _MOVE_NEEDS = (1, 2, 4, 8, 5, 9, 6, 10)
 
 
+@njit(cache=True)
+def shell_sort(hf, hg, hv, n):
+    """Sort hf/hg/hv[:n] best-last (smallest f, then larger g, at n - 1); Shell sort with
+    Ciura's gaps: in place, no allocation, fast on the few dozen entries of a bucket."""
+    for gap in (701, 301, 132, 57, 23, 10, 4, 1):
+        for i in range(gap, n):
+            f = hf[i]
+            gval = hg[i]
+            v = hv[i]
+            j = i
+            while j >= gap and _before(hf[j - gap], hg[j - gap], f, gval):
+                hf[j] = hf[j - gap]
+                hg[j] = hg[j - gap]
+                hv[j] = hv[j - gap]
+                j -= gap
+            hf[j] = f
+            hg[j] = gval
+            hv[j] = v
+
+
 @njit(cache=True, inline="always")
 def stack_insert(hf, hg, hv, n, f, gval, v):
     """Insert (f, g, v) into hf/hg/hv[:n], kept sorted best-last (smallest f, then larger g,
@@ -284,10 +304,11 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
     Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
     heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
     `head` of linked lists (pool pf/pg/pv/pnext, freed slots reused), O(1) per push; only
-    the current bucket lives in hf/hg/hv, an array sorted best-last (`stack_insert`), popped
-    from its end. With the octile heuristic and unit costs a move raises f by 0 or by at least
-    2 - sqrt 2 cells (> a bucket), so every push into the current bucket has the popped f and
-    lands on top at once; a binary heap there cost 2-3x more (measured). Equal f is exact
+    the current bucket lives in hf/hg/hv, an array sorted best-last (`shell_sort` when the
+    bucket becomes current, then `stack_insert`), popped from its end. With the octile
+    heuristic and unit costs a move raises f by 0 or by at least 2 - sqrt 2 cells (> a
+    bucket), so every push into the current bucket has the popped f and lands on top at once
+    (measured: no shifts); a binary heap there cost 1.5-2x more on the 512x512 maps. Equal f is exact
     equality with integer costs, so the tie toward the deeper node acts on every plateau.
     Lazy deletion: a popped entry whose g is stale is skipped.
 
@@ -321,9 +342,11 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             while head[cur & mask] == -1:
                 cur += 1
         e = head[cur & mask]
-        if e != -1:  # the current bucket's pooled entries go into the sorted stack first
+        if e != -1:  # the current bucket's pooled entries go into the array, then sorted
             while e != -1 and n < cap:
-                stack_insert(hf, hg, hv, n, pf[e], pg[e], pv[e])
+                hf[n] = pf[e]
+                hg[n] = pg[e]
+                hv[n] = pv[e]
                 n += 1
                 pending -= 1
                 nxt = pnext[e]
@@ -331,9 +354,10 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
                 free_slot = e
                 e = nxt
             head[cur & mask] = e
-            if e != -1:
+            if e != -1:  # gathered in part: grow, resume, gather the rest, then sort
                 status = 3
                 break
+            shell_sort(hf, hg, hv, n)
         if done >= budget:
             status = 0
             break
