@@ -259,11 +259,25 @@ def _memory_breakdown(p) -> dict:
             "rss_llvmlite_mb": llvm / 2 ** 20, "uss_mb": full.uss / 2 ** 20}
 
 
+def _numba_cache_stamps() -> dict:
+    """{file: mtime} of the numba cache's compiled kernels (NUMBA_CACHE_DIR, or planner's
+    __pycache__ beside the sources)."""
+    root = os.environ.get("NUMBA_CACHE_DIR") or Path(__file__).resolve().parents[1] / "planner"
+    root = Path(root)
+    return {str(f): f.stat().st_mtime for f in root.rglob("*.nbc")}
+
+
 def bench_resources(seconds: float) -> dict:
     """RSS and CPU of a companion driving the mock at speed-up 1 (10 Hz): RSS median and max
-    over samples every 0.5 s after start-up, and what the RSS is made of at the end."""
+    over samples every 0.5 s after start-up, and what the RSS is made of at the end.
+
+    `kernels_compiled`: numba cache files written during the run. Non-zero means a kernel was
+    compiled, not loaded from the cache (first run after an install or a planner edit; or
+    another process compiling at the same time): LLVM then keeps tens of MB more, and the
+    figures are not the steady state of a deployed rover."""
     import psutil
 
+    stamps = _numba_cache_stamps()
     sim, ports = _start_sim("paper-dynamic-20", 1)
     comp = subprocess.Popen(
         RP + ["companion", "--mavlink", f"tcp:127.0.0.1:{ports[0]}", "--goal-enu", "17,18",
@@ -289,6 +303,8 @@ def bench_resources(seconds: float) -> dict:
             "seconds": round(measured, 1), "rss_samples": len(rss),
             "rss_median_mb": benchutil.median(rss) / 2 ** 20 if rss else math.nan,
             "rss_max_mb": max(rss) / 2 ** 20 if rss else math.nan, **parts,
+            "kernels_compiled": sum(1 for f, t in _numba_cache_stamps().items()
+                                    if stamps.get(f) != t),
             "cpu_percent_of_core": cpu, "target_rss_mb": 150, "target_cpu_percent": 25}
 
 
