@@ -112,19 +112,24 @@ def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
                 ref_enu, offset_deg, inc_deg, table, tnothing, idx[valid])
 
 
-def nearest_angles(scan: Scan, tol_m: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Where on its wedge each hit sector's nearest surface lies, as ENU angles (rad).
 
     A reading is the minimum range over the sector's wedge, so the surface it saw lies somewhere
     on the arc at that range. Putting it on the centre line is wrong by up to half a sector
     sideways: a wall seen at a grazing angle then lands far too near (5 deg sectors, wall 1.5 m
     to the side and ahead at 5 deg: 1.0 m instead of 1.5 m). The neighbours say where it is: when
-    one neighbour reads shorter, the surface falls towards it, so the nearest point of this
-    wedge is on the edge it shares with that neighbour; when both read longer, the sector holds a
-    local minimum and its centre line is the best guess; when both read shorter (a concave
-    corner), both edges are returned. Returns (first, second) per hit sector, equal unless both
-    edges. Readings within `tol_m` of each other count as equal (a tie with one neighbour puts
-    the point on their shared edge).
+    one neighbour reads shorter on the same surface, the surface falls towards it, so the
+    nearest point of this wedge is on the edge it shares with that neighbour; when both read
+    longer, the sector holds a local minimum and its centre line is the best guess; when both
+    read shorter (a concave corner), both edges are returned. A neighbour counts as the same
+    surface when its reading differs by at most `continuity` times this one (across a 5 deg
+    sector a surface seen 10 deg off grazing changes range by 49 %); a bigger jump is an
+    occluding edge, which says nothing of where in this wedge the far surface is nearest, so
+    the centre line stays. Readings within `tol_m` count as equal (a tie with one neighbour
+    puts the point on their shared edge). Returns (first, second) per hit sector, equal unless
+    both edges.
     """
     hit = ~scan.nothing
     sec = scan.sector[hit]
@@ -135,9 +140,10 @@ def nearest_angles(scan: Scan, tol_m: float = 0.02) -> tuple[np.ndarray, np.ndar
     r_next = table[(sec + 1) % n]     # the next sector clockwise: ENU angle a - increment
     r_prev = table[(sec - 1) % n]
     hw = scan.half_width_rad
-    n_less, p_less = r_next < r - tol_m, r_prev < r - tol_m
-    n_tie = ~n_less & (r_next <= r + tol_m)
-    p_tie = ~p_less & (r_prev <= r + tol_m)
+    n_less = (r_next < r - tol_m) & (r - r_next <= continuity * r)
+    p_less = (r_prev < r - tol_m) & (r - r_prev <= continuity * r)
+    n_tie = np.abs(r_next - r) <= tol_m
+    p_tie = np.abs(r_prev - r) <= tol_m
     to_next = (n_less & ~p_less) | (~n_less & ~p_less & n_tie & ~p_tie)
     to_prev = (p_less & ~n_less) | (~n_less & ~p_less & p_tie & ~n_tie)
     first = np.where(to_next, a - hw, np.where(to_prev, a + hw, a))
@@ -392,14 +398,18 @@ class WorldModel:
         new.version = self.version + 1
         return new
 
-    def free_regions_reach_edge(self, blocked: np.ndarray, points_m) -> bool:
+    def free_regions_reach_edge(self, blocked: np.ndarray, points_m, band_cells: int = 1
+                                ) -> bool:
         """True when, in `blocked` (a grid of this shape), the free cells connected
         (8-neighbour) to each ENU point (or to the nearest free cell within 3 cells of it) reach
-        the grid's edge: a route between points not found on this grid may then lie beyond it.
-        False as soon as one point is walled in (or has no free cell near it)."""
+        the band of `band_cells` along the grid's edge (a planner that counts off-grid as
+        blocked inflates the edge itself): a route between points not found on this grid may
+        then lie beyond it. False as soon as one point is walled in (or has no free cell near)."""
         labels, _ = ndimage.label(~blocked, structure=np.ones((3, 3), dtype=bool))
-        edge = np.unique(np.concatenate([labels[0, :], labels[-1, :], labels[:, 0],
-                                         labels[:, -1]]))
+        b = max(int(band_cells), 1)
+        edge = np.unique(np.concatenate([labels[:b, :].ravel(), labels[-b:, :].ravel(),
+                                         labels[:, :b].ravel(), labels[:, -b:].ravel()]))
+        edge = edge[edge > 0]
         for x_m, y_m in points_m:
             i, j = self._cells_of(x_m, y_m)
             rs, cs = self._window(x_m, y_m, 3.5 * self.res)

@@ -308,3 +308,18 @@ def test_free_regions_reach_edge():
     inside, outside = (2.5, 2.5), (0.5, 0.5)
     assert wm.free_regions_reach_edge(blocked, [outside, (4.5, 4.5)])
     assert not wm.free_regions_reach_edge(blocked, [outside, inside])   # walled in
+
+
+def test_occluding_edge_keeps_the_centre_line():
+    # sector 1 reads 8 m beside sector 0's 3 m: a jump no single surface makes across 5 deg,
+    # so sector 0 is an occluder's edge and says nothing of where in sector 1 the far wall is
+    from companion.world_model import nearest_angles
+
+    s = decode_obstacle_distance(scan_msg(ring(s0=300, s1=800, s2=820)), yaw_enu_rad=0.0)
+    first, second = nearest_angles(s)
+    hit_angles = s.angle_rad[~s.nothing]
+    k1 = int(np.argmin(np.abs(hit_angles - math.radians(-5.0))))
+    assert first[k1] == pytest.approx(math.radians(-5.0)) == second[k1]
+    # sector 2 reads a little more than sector 1 on the same wall: its point goes to their edge
+    k2 = int(np.argmin(np.abs(hit_angles - math.radians(-10.0))))
+    assert first[k2] == pytest.approx(math.radians(-7.5))
