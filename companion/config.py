@@ -25,7 +25,7 @@ Example (the defaults)::
     resolution_m = 0.1
     pad_m = 8.0                   # without a map or fence: grid reaches this far beyond rover and goal
     rover_radius_m = 0.3
-    margin_m = 0.15               # planning inflation = rover_radius_m + margin_m
+    margin_m = 0.1                # planning inflation = rover_radius_m + margin_m
     ...
 """
 
@@ -77,7 +77,7 @@ class WorldConfig:
     resolution_m: float = 0.1
     pad_m: float = 8.0
     rover_radius_m: float = 0.3
-    margin_m: float = 0.15
+    margin_m: float = 0.1
     l_hit: float = 1.0
     l_miss: float = -0.6
     l_min: float = -2.0

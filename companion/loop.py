@@ -624,9 +624,15 @@ class Companion:
         pad = int(math.ceil(pad_m / w.res))
         if (w.shape[0] + 2 * pad) * (w.shape[1] + 2 * pad) > self.cfg.world.max_cells:
             return False
-        grid, _ = self._planning_inputs()
-        if not w.free_regions_reach_edge(grid.occupied, [(pose.x_m, pose.y_m), self.goal_m]):
+        if self.planner is None:
             return False
+        occ = self.planner.search_occupancy()   # what the failed search saw
+        band = int(math.ceil((w.cfg.rover_radius_m + w.cfg.margin_m) / w.res)) + 2
+        for name, pt in (("rover", (pose.x_m, pose.y_m)), ("goal", self.goal_m)):
+            if not w.free_regions_reach_edge(occ, [pt], band):
+                log.info("the %s at (%.2f, %.2f) is walled in by what is known: no growth",
+                         name, *pt)
+                return False
         lo, hi = w.extent_m()
         self.world = w.expanded(lo - pad_m, hi + pad_m)
         self.planner = None

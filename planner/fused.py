@@ -362,6 +362,11 @@ class FusedPlanner:
         self._grid_checked = False
 
     # --- the cycle ----------------------------------------------------------------------
+    def search_occupancy(self) -> np.ndarray:
+        """The occupancy [row, col] the global search runs on: the grid inflated by the
+        robot radius (or inflation) plus the APF safety margin, in cells (read-only)."""
+        return self._inflated_grid()
+
     def _clearance_cells(self) -> float:
         p = self.params
         return max(p.inflation_cells, p.robot_radius_cells) + p.apf.safety_margin_cells
