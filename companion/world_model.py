@@ -112,7 +112,7 @@ def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
                 ref_enu, offset_deg, inc_deg, table, tnothing, idx[valid])
 
 
-def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5
+def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5, flat: float = 0.1
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Where on its wedge each hit sector's nearest surface lies, as ENU angles (rad).
 
@@ -123,11 +123,12 @@ def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5
     one neighbour reads shorter on the same surface, the surface falls towards it, so the
     nearest point of this wedge is on the edge it shares with that neighbour; when both read
     longer, the sector holds a local minimum and its centre line is the best guess; when both
-    read shorter (a concave corner), both edges are returned. A neighbour counts as the same
-    surface when its reading differs by at most `continuity` times this one (across a 5 deg
-    sector a surface seen 10 deg off grazing changes range by 49 %); a bigger jump is an
-    occluding edge, which says nothing of where in this wedge the far surface is nearest, so
-    the centre line stays. Readings within `tol_m` count as equal (a tie with one neighbour
+    read shorter (a concave corner), both edges are returned. A shorter neighbour counts as
+    the same surface when it is within `flat` of this reading, or within `continuity` (across
+    a 5 deg sector a wall seen 10 deg off grazing changes range by 49 %) and the sector beyond
+    it is shorter still (a wall seen edge-on keeps falling towards its foot). Otherwise it is
+    an occluder's edge (a local minimum of its own), which says nothing of where in this wedge
+    the far surface is nearest, so the centre line stays. Readings within `tol_m` count as equal (a tie with one neighbour
     puts the point on their shared edge). Returns (first, second) per hit sector, equal unless
     both edges.
     """
@@ -139,9 +140,17 @@ def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5
     table = np.where(np.isnan(scan.table_m) | scan.table_nothing, np.inf, scan.table_m)
     r_next = table[(sec + 1) % n]     # the next sector clockwise: ENU angle a - increment
     r_prev = table[(sec - 1) % n]
+    r_next2 = table[(sec + 2) % n]
+    r_prev2 = table[(sec - 2) % n]
     hw = scan.half_width_rad
-    n_less = (r_next < r - tol_m) & (r - r_next <= continuity * r)
-    p_less = (r_prev < r - tol_m) & (r - r_prev <= continuity * r)
+    # the same surface: a small step, or a bigger one that the next sector continues (a wall
+    # seen edge-on keeps falling towards its foot; an occluder's edge is a local minimum)
+    same_next = (r - r_next <= flat * r) | ((r - r_next <= continuity * r)
+                                            & (r_next2 < r_next - tol_m))
+    same_prev = (r - r_prev <= flat * r) | ((r - r_prev <= continuity * r)
+                                            & (r_prev2 < r_prev - tol_m))
+    n_less = (r_next < r - tol_m) & same_next
+    p_less = (r_prev < r - tol_m) & same_prev
     n_tie = np.abs(r_next - r) <= tol_m
     p_tie = np.abs(r_prev - r) <= tol_m
     to_next = (n_less & ~p_less) | (~n_less & ~p_less & n_tie & ~p_tie)
