@@ -112,8 +112,8 @@ def decode_obstacle_distance(msg, yaw_enu_rad: float) -> Scan | None:
                 ref_enu, offset_deg, inc_deg, table, tnothing, idx[valid])
 
 
-def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5, flat: float = 0.1
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5, flat: float = 0.05,
+                   plane_tol: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     """Where on its wedge each hit sector's nearest surface lies, as ENU angles (rad).
 
     A reading is the minimum range over the sector's wedge, so the surface it saw lies somewhere
@@ -123,10 +123,11 @@ def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5, fla
     one neighbour reads shorter on the same surface, the surface falls towards it, so the
     nearest point of this wedge is on the edge it shares with that neighbour; when both read
     longer, the sector holds a local minimum and its centre line is the best guess; when both
-    read shorter (a concave corner), both edges are returned. A shorter neighbour counts as
-    the same surface when it is within `flat` of this reading, or within `continuity` (across
+    read shorter on walls that keep falling away (a concave corner), both edges are returned.
+    A shorter neighbour counts as the same surface when it is within `flat` of this reading, or within `continuity` (across
     a 5 deg sector a wall seen 10 deg off grazing changes range by 49 %) and the sector beyond
-    it is shorter still (a wall seen edge-on keeps falling towards its foot). Otherwise it is
+    it is shorter still, the three readings lying on one straight wall within `plane_tol` (a
+    wall seen edge-on keeps falling towards its foot; an occluder's face falls at another rate). Otherwise it is
     an occluder's edge (a local minimum of its own), which says nothing of where in this wedge
     the far surface is nearest, so the centre line stays. Readings within `tol_m` count as equal (a tie with one neighbour
     puts the point on their shared edge). Returns (first, second) per hit sector, equal unless
@@ -145,18 +146,27 @@ def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5, fla
     hw = scan.half_width_rad
     # the same surface: a small step, or a bigger one that the next sector continues (a wall
     # seen edge-on keeps falling towards its foot; an occluder's edge is a local minimum)
-    same_next = (r - r_next <= flat * r) | ((r - r_next <= continuity * r)
-                                            & (r_next2 < r_next - tol_m))
-    same_prev = (r - r_prev <= flat * r) | ((r - r_prev <= continuity * r)
-                                            & (r_prev2 < r_prev - tol_m))
-    n_less = (r_next < r - tol_m) & same_next
-    p_less = (r_prev < r - tol_m) & same_prev
+    # on one straight wall, the nearest points of consecutive sectors fall on their far edges,
+    # equally spaced rays, where 1/range is a sinusoid: u(k-1) + u(k+1) = 2 cos(inc) u(k)
+    two_cos = 2.0 * math.cos(math.radians(scan.increment_deg))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        plane_next = np.abs(1.0 / r + 1.0 / r_next2 - two_cos / r_next) <= plane_tol * two_cos / r_next
+        plane_prev = np.abs(1.0 / r + 1.0 / r_prev2 - two_cos / r_prev) <= plane_tol * two_cos / r_prev
+    falls_next = (r - r_next <= continuity * r) & (r_next2 < r_next - tol_m) & plane_next
+    falls_prev = (r - r_prev <= continuity * r) & (r_prev2 < r_prev - tol_m) & plane_prev
+    n_less = (r_next < r - tol_m) & ((r - r_next <= flat * r) | falls_next)
+    p_less = (r_prev < r - tol_m) & ((r - r_prev <= flat * r) | falls_prev)
     n_tie = np.abs(r_next - r) <= tol_m
     p_tie = np.abs(r_prev - r) <= tol_m
     to_next = (n_less & ~p_less) | (~n_less & ~p_less & n_tie & ~p_tie)
     to_prev = (p_less & ~n_less) | (~n_less & ~p_less & p_tie & ~n_tie)
     first = np.where(to_next, a - hw, np.where(to_prev, a + hw, a))
-    both = n_less & p_less
+    # a concave corner: both walls keep falling away from it (a near occluder on one side
+    # with a far wall on the other is no corner: the far wall's side holds the point)
+    both = n_less & p_less & falls_next & falls_prev
+    one = n_less & p_less & ~both
+    first = np.where(one & falls_next, a - hw, np.where(one & falls_prev, a + hw,
+                                                        np.where(one, a, first)))
     first = np.where(both, a - hw, first)
     second = np.where(both, a + hw, first)
     return first, second
