@@ -19,8 +19,9 @@ def assert_arrived(o):
     assert o.results["mode"] == "HOLD", o.results
     if o.results["collisions"]:
         # Arrival above is asserted hard; a collision is a known, open defect of the companion
-        # (issues 6 and 8): it does not slow for a closing mover, and under load it cuts
-        # waypoint corners inside its 0.1 m margin. Reported as xfail with the run's figures.
+        # (issues 6 and 8): under load it can cut a waypoint corner inside its 0.1 m margin, or
+        # meet a mover its tracker confirmed too late to stop for. Reported as xfail with the
+        # run's figures.
         pytest.xfail(f"known defect: {o.results['collisions']} collision(s), mover contacts "
                      f"{o.results.get('mover_contacts')}, min clearance "
                      f"{o.results.get('min_clearance_m')} m")
@@ -34,11 +35,7 @@ def assert_arrived(o):
     ("paper-dynamic-20", True),
     ("paper-dynamic-20", False),
     ("corridor", False),
-    pytest.param("maze", False, marks=pytest.mark.xfail(
-        reason="known limitation: unmapped, a wall seen at a grazing angle is placed up to "
-               "~0.4 m too near (hits go on the sector's centre line) and closes the maze's "
-               "1.5 m stub gaps from afar; the global search then fails and it gives up",
-        strict=False)),
+    ("maze", False),
 ])
 def test_reaches_goal_without_collision(world, use_map):
     assert_arrived(run_closed_loop(world, use_map=use_map, speedup=SPEEDUP, timeout_s=150))
