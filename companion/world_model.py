@@ -5,13 +5,20 @@ Layers (all on one grid around home, local ENU metres, `occupied[row, col]`):
   relative to home) and the geofence (inclusion polygons: outside blocked; exclusion polygons
   and circles: inside blocked). Never decays.
 - **sensed**: log-odds occupancy from OBSTACLE_DISTANCE. Every cell of a sector's wedge closer
-  than the reading is a miss (ray clearing), the point at the reading on the sector's centre line
-  is a hit (it first wipes out any free evidence of that cell, so an obstacle that appears
-  in known free space is blocked by the very first scan that sees it). Misses pull a cell back to free, so an obstacle that moved away leaves no ghost after
-  a few scans; cells out of sight decay towards unknown with time constant `decay_s`.
-- **tracks**: hits of the latest scan clustered by angular neighbourhood, associated with the
-  tracks of earlier scans (nearest within a gate) and given a filtered velocity. Tracks that move
-  are the dynamic obstacles handed to the local planner.
+  than the reading is a miss (ray clearing); the reading's nearest surface point is a hit, on
+  the wedge edge its neighbours point to (`nearest_angles`), with the points of adjacent
+  sectors closer than the rover's width joined (`surface_points`). A hit first wipes out any
+  free evidence of its cell, so an obstacle that appears in known free space is blocked by the
+  very first scan that sees it. Misses pull a cell back to free, so an obstacle that moved away
+  leaves no ghost after a few scans; cells out of sight decay towards unknown with time
+  constant `decay_s`.
+- **tracks**: one point per hit sector, clustered by angular neighbourhood, associated with the
+  tracks of earlier scans (nearest within a gate) and given a filtered velocity. Tracks that
+  move onto cells seen free, standing apart from other occupied cells, are the dynamic
+  obstacles handed to the local planner (`movers`).
+
+The grid covers home, the rover, the goal, the prior map and the fence with `pad_m` around;
+`expanded` grows it (keeping what was seen) when the way to the goal may lie beyond it.
 
 OBSTACLE_DISTANCE per the MAVLink spec: sector i is centred on angle_offset + i * increment
 degrees (increment_f when non-zero, else increment), clockwise from the nose for
