@@ -92,6 +92,7 @@ class WorldConfig:
     track_timeout_s: float = 1.0
     mover_min_speed_mps: float = 0.15
     mover_min_hits: int = 3
+    mover_min_travel_m: float = 0.3   # ... and this far from where it was first seen
     mover_clear_m: float = 0.3
     min_valid_fraction: float = 0.5   # a scan with fewer sectors of data does not count as fresh
     static_shadow_m: float = 0.5      # sensed hits this near the prior map / fence are not planned on
@@ -161,6 +162,7 @@ _RANGES = {
     "world.join_max_m": (0.0, 100, True), "world.join_gap_m": (0.0, 10, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
     "world.track_gate_m": (0.01, 10, True), "world.track_timeout_s": (0.05, 60, True),
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
+    "world.mover_min_travel_m": (0.0, 100, True),
     "world.mover_clear_m": (0.0, 10, True), "world.min_valid_fraction": (0.0, 1.0, True),
     "world.static_shadow_m": (0.0, 10, True), "world.max_cells": (1, 100_000_000, True),
     "loop.rate_hz": (0.1, 100, True), "loop.route_max_age_s": (0.01, 10, True),

@@ -246,6 +246,15 @@ class Track:
     last_s: float = 0.0
     hits: int = 1
     moved_in: int = 0       # scans in which it stood on cells known to be free before
+    x0_m: float | None = None   # where it was first seen
+    y0_m: float | None = None
+
+    @property
+    def travelled_m(self) -> float:
+        """Straight-line distance (m) from where the track was first seen."""
+        if self.x0_m is None:
+            return 0.0
+        return math.hypot(self.x_m - self.x0_m, self.y_m - self.y0_m)
 
     @property
     def speed_mps(self) -> float:
@@ -605,11 +614,14 @@ class WorldModel:
             if span > self.cfg.cluster_max_span_m:
                 continue
             r_m = max(span / 2.0, 0.2)
-            cx, cy = p.mean(axis=0)
-            # the sensor sees the near side: push the centre away by half the radius
-            ux, uy = cx - px, cy - py
-            norm = math.hypot(ux, uy) or 1.0
-            out.append((cx + ux / norm * r_m * 0.5, cy + uy / norm * r_m * 0.5, r_m,
+            # the sensor sees the near side of a round thing, whose centre lies one radius
+            # behind its nearest point on the line from the rover: a centre that stays put as
+            # the view turns (the mean of the visible points slides round with the rover)
+            d = np.hypot(p[:, 0] - px, p[:, 1] - py)
+            k = int(np.argmin(d))
+            near = max(float(d[k]), 1e-6)
+            f = (near + r_m) / near
+            out.append((px + (p[k, 0] - px) * f, py + (p[k, 1] - py) * f, r_m,
                         bool(free[c].any())))
         return out
 
@@ -641,16 +653,19 @@ class WorldModel:
             t.hits += 1
         for k, (x, y, r, moved_in) in enumerate(dets):
             if k not in used:
-                self.tracks.append(Track(x, y, r, last_s=now_s, moved_in=int(moved_in)))
+                self.tracks.append(Track(x, y, r, last_s=now_s, moved_in=int(moved_in),
+                                         x0_m=x, y0_m=y))
         self.tracks = [t for t in self.tracks if now_s - t.last_s <= cfg.track_timeout_s]
 
     def movers(self, now_s: float | None = None) -> list[Track]:
-        """Tracks confirmed as moving: enough hits, speed over `mover_min_speed_mps`, and seen
-        at least twice on cells the map knew as free (a wall whose nearest point slides along
-        with a passing rover mostly does not)."""
+        """Tracks confirmed as moving: enough hits, speed over `mover_min_speed_mps`, seen at
+        least twice on cells the map knew as free (a wall whose nearest point slides along with
+        a passing rover mostly does not), `mover_min_travel_m` from where they were first seen
+        (a post or a box, whose few hit points jitter as the rover's view of them turns, stays
+        put) and standing apart from other occupied cells (`_isolated`)."""
         return [t for t in self.tracks if t.hits >= self.cfg.mover_min_hits
                 and t.moved_in >= 2 and t.speed_mps >= self.cfg.mover_min_speed_mps
-                and self._isolated(t)]
+                and t.travelled_m >= self.cfg.mover_min_travel_m and self._isolated(t)]
 
     def _isolated(self, t: Track) -> bool:
         """True when little is occupied in the ring 0.25-0.75 m beyond the track's radius: a

@@ -323,3 +323,14 @@ def test_occluding_edge_keeps_the_centre_line():
     # sector 2 reads a little more than sector 1 on the same wall: its point goes to their edge
     k2 = int(np.argmin(np.abs(hit_angles - math.radians(-10.0))))
     assert first[k2] == pytest.approx(math.radians(-7.5))
+
+
+def test_post_seen_from_a_passing_rover_is_not_a_mover():
+    # a 0.5 m post 3 m north of a rover driving east at 1 m/s: its few hit points jitter and
+    # land on cells seen free as the view turns, but the post never gets anywhere
+    wm = model()
+    for k in range(40):
+        px = -2.0 + 0.1 * k
+        wm.integrate(scan_msg(circle_ring(0.0, 3.0, 0.5, px=px)), px, 0.0, 0.0, now_s=0.1 * k)
+    assert wm.movers() == []
+    assert any(t.hits >= 10 for t in wm.tracks)      # it was tracked, just not as a mover
