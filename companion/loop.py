@@ -64,6 +64,8 @@ log = logging.getLogger(__name__)
 
 EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
 MOVER_GUARD_RANGE_M = 6.0   # movers farther than this are left to the planner
+MOVER_GUARD_NEAR_M = 2.0    # moving tracks this near count before they are confirmed movers
+MOVER_GUARD_MAX_S = 8.0     # one track holds the rover at most this long (autopilot s)
 GROW_AFTER_S = 1.0   # the global search must fail this long (autopilot s) before the grid grows
 
 
@@ -133,6 +135,9 @@ class Companion:
         self._hold_sent = False
         self._no_route_since: float | None = None
         self._mover_clear_since: float | None = None
+        self._guard_track = None
+        self._guard_since = 0.0
+        self._guard_ignored: set[int] = set()
         self._seeing_since: float | None = None
         self._blocked_since: float | None = None
         self._last_grid_s = -math.inf
@@ -475,7 +480,9 @@ class Companion:
     def _mover_guard(self, pose, now: float) -> bool:
         """Stop (HOLD) while a tracked mover will come within `loop.mover_stop_m` of the
         rover's edge in the next `loop.mover_horizon_s`, at constant velocities (the rover's
-        own from telemetry); resume once none has for `loop.mover_clear_s`. The planner already
+        own from telemetry); resume once none has for `loop.mover_clear_s`. Movers are the
+        confirmed ones, any moving track within `MOVER_GUARD_NEAR_M`, and the track that caused
+        the stop until it has passed. The planner already
         steers round movers; this is the last line for one that cuts in faster than a route can
         be changed and uploaded, and a stopped rover is the safe state. True while holding."""
         lc = self.cfg.loop
@@ -483,7 +490,19 @@ class Companion:
             return False
         w = self.world
         threat = None
-        for t in w.movers():
+        # confirmed movers, the track that stopped us (until it has passed, even if it lost its
+        # confirmation), and any moving track already close: a late confirmation costs metres
+        near = [t for t in w.tracks if t.hits >= w.cfg.mover_min_hits and t.moved_in >= 1
+                and t.speed_mps >= w.cfg.mover_min_speed_mps
+                and math.hypot(t.x_m - pose.x_m, t.y_m - pose.y_m) < MOVER_GUARD_NEAR_M]
+        candidates = list(w.movers()) + [t for t in w.tracks if t is self._guard_track] + near
+        # a "mover" that has kept us stopped for MOVER_GUARD_MAX_S is no mover (a post whose
+        # hits jitter): the planner, which sees it in the grid, deals with it from then on
+        alive = {id(t) for t in w.tracks}
+        self._guard_ignored &= alive
+        for t in candidates:
+            if id(t) in self._guard_ignored:
+                continue
             px, py = t.x_m - pose.x_m, t.y_m - pose.y_m
             if math.hypot(px, py) > MOVER_GUARD_RANGE_M:
                 continue
@@ -497,6 +516,14 @@ class Companion:
                 break
         if threat is not None:
             self._mover_clear_since = None
+            if threat[0] is not self._guard_track:
+                self._guard_track, self._guard_since = threat[0], now
+            elif now - self._guard_since > MOVER_GUARD_MAX_S:
+                log.info("track at (%.1f, %.1f) has held the rover %.0f s: no longer guarded",
+                         threat[0].x_m, threat[0].y_m, now - self._guard_since)
+                self._guard_ignored.add(id(threat[0]))
+                self._guard_track = None
+                return False
             if self.holding_reason != "mover closing in":
                 t, gap, tc = threat
                 log.info("mover at (%.1f, %.1f) moving (%.2f, %.2f) m/s comes within %.2f m in "
@@ -508,6 +535,7 @@ class Companion:
                 self._mover_clear_since = now
             if now - self._mover_clear_since < lc.mover_clear_s:
                 return True
+        self._guard_track = None
         return False
 
     def _planning_inputs(self):
