@@ -96,6 +96,8 @@ class WorldConfig:
     mover_clear_m: float = 0.3
     min_valid_fraction: float = 0.5   # a scan with fewer sectors of data does not count as fresh
     static_shadow_m: float = 0.5      # sensed hits this near the prior map / fence are not planned on
+    static_shadow_far_m: float = 0.8  # ... nor recorded at all within this, when farther than far_hit_m
+    far_hit_m: float = 4.0
     max_cells: int = 2_000_000        # the grid grows (pad_m a side) up to this many cells
     remove_movers: bool = False   # take confirmed movers out of the grid (planner sees them only as circles)
 
@@ -164,7 +166,8 @@ _RANGES = {
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
     "world.mover_min_travel_m": (0.0, 100, True),
     "world.mover_clear_m": (0.0, 10, True), "world.min_valid_fraction": (0.0, 1.0, True),
-    "world.static_shadow_m": (0.0, 10, True), "world.max_cells": (1, 100_000_000, True),
+    "world.static_shadow_m": (0.0, 10, True),
+    "world.static_shadow_far_m": (0.0, 10, True), "world.far_hit_m": (0.0, 100, True), "world.max_cells": (1, 100_000_000, True),
     "loop.rate_hz": (0.1, 100, True), "loop.route_max_age_s": (0.01, 10, True),
     "loop.telemetry_max_age_s": (0.05, 60, True), "loop.lidar_max_age_s": (0.05, 60, True),
     "loop.goal_tolerance_m": (0.01, 100, True), "loop.deviation_m": (0.01, 100, True),

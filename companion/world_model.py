@@ -308,6 +308,7 @@ class WorldModel:
         self._static_hard = np.zeros(self.shape, dtype=bool)
         self._sensed_hard = np.zeros(self.shape, dtype=bool)  # kept up to date per scan window
         self._near_static = np.zeros(self.shape, dtype=bool)
+        self._far_static = np.zeros(self.shape, dtype=bool)
         self.tracks: list[Track] = []
         self._priors: list[GridMap] = []    # kept to lay them again on a grown grid
         self._fences: list[dict] = []
@@ -348,11 +349,16 @@ class WorldModel:
     def _refresh_static(self) -> None:
         self._static_plan = _dilate(self.static, self._plan_disk)
         self._static_hard = _dilate(self.static, self._hard_disk)
-        # sensed hits this close to a known static obstacle only restate it, usually worse: a
-        # wall seen at a grazing angle is placed up to ~0.4 m too near (a sector's hit goes on
-        # its centre line), enough to close a mapped 1.5 m gap; they are left out of planning
-        self._near_static = _dilate(self.static, _disk(self.cfg.static_shadow_m / self.res)) \
-            if self.cfg.static_shadow_m > 0 else np.zeros(self.shape, dtype=bool)
+        # sensed hits this close to a known static obstacle only restate it, usually worse (a
+        # hit may lie half a sector sideways of the surface it saw, enough to close a mapped
+        # 1.25 m gap); they are left out of planning. Far hits, whose sideways error grows with
+        # range, are not even recorded within the wider far shadow.
+        cfg = self.cfg
+        none = np.zeros(self.shape, dtype=bool)
+        self._near_static = _dilate(self.static, _disk(cfg.static_shadow_m / self.res)) \
+            if cfg.static_shadow_m > 0 else none
+        self._far_static = _dilate(self.static, _disk(cfg.static_shadow_far_m / self.res)) \
+            if cfg.static_shadow_far_m > 0 and self.static.any() else none
         self.version += 1
 
     def add_prior_map(self, grid: GridMap) -> None:
@@ -526,6 +532,9 @@ class WorldModel:
         hi_, hj_ = self._cells_of(hx, hy)
         on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
         hi_, hj_ = hi_[on], hj_[on]
+        far = np.hypot(hx[on] - px, hy[on] - py) > cfg.far_hit_m
+        keep = ~(far & self._far_static[hj_, hi_])
+        hi_, hj_ = hi_[keep], hj_[keep]
         # the rover's own disc is never an obstacle
         self_disc = r <= cfg.rover_radius_m
         np.clip(lo, cfg.l_min, cfg.l_max, out=lo)

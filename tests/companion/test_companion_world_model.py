@@ -334,3 +334,18 @@ def test_post_seen_from_a_passing_rover_is_not_a_mover():
         wm.integrate(scan_msg(circle_ring(0.0, 3.0, 0.5, px=px)), px, 0.0, 0.0, now_s=0.1 * k)
     assert wm.movers() == []
     assert any(t.hits >= 10 for t in wm.tracks)      # it was tracked, just not as a mover
+
+
+def test_far_hits_beside_a_mapped_wall_are_not_recorded():
+    # a mapped wall at x = 6.6 m; a hit 6 m out lies 0.6 m before it (half a 5 deg sector there
+    # is 0.26 m sideways, so it may be the wall misplaced): not recorded; at 2 m it is
+    occ = np.zeros((300, 300), dtype=bool)
+    occ[:, 216:220] = True                       # x = 6.6 .. 7.0 m in the model's frame
+    far = model()
+    far.add_prior_map(GridMap(occ, 0.1, (-15.0, -15.0)))
+    far.integrate(scan_msg(ring(s0=600)), 0.0, 0.0, 0.0, now_s=0.0)
+    assert not (far.logodds[150, 205:212] > far.cfg.l_occupied).any()
+    near = model()
+    near.add_prior_map(GridMap(occ, 0.1, (-15.0, -15.0)))
+    near.integrate(scan_msg(ring(s0=200)), 4.0, 0.0, 0.0, now_s=0.0)
+    assert near.is_blocked_m(6.05, 0.0) and (near.logodds > near.cfg.l_occupied).any()
