@@ -65,7 +65,7 @@ log = logging.getLogger(__name__)
 EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
 MOVER_GUARD_RANGE_M = 6.0   # movers farther than this are left to the planner
 MOVER_GUARD_NEAR_M = 2.0    # moving tracks this near count before they are confirmed movers
-MOVER_GUARD_MAX_S = 8.0     # one track holds the rover at most this long (autopilot s)
+MOVER_GUARD_MAX_S = 5.0     # one track holds the rover at most this long (autopilot s)
 GROW_AFTER_S = 1.0   # the global search must fail this long (autopilot s) before the grid grows
 
 
