@@ -165,8 +165,10 @@ def nearest_angles(scan: Scan, tol_m: float = 0.02, continuity: float = 0.5, fla
     p_less = (r_prev < r - tol_m) & ((r - r_prev <= flat * r) | falls_prev)
     n_tie = np.abs(r_next - r) <= tol_m
     p_tie = np.abs(r_prev - r) <= tol_m
-    to_next = (n_less & ~p_less) | (~n_less & ~p_less & n_tie & ~p_tie)
-    to_prev = (p_less & ~n_less) | (~n_less & ~p_less & p_tie & ~n_tie)
+    # a tie with one neighbour and a longer reading (not "nothing") on the other: a wall's foot
+    # on their shared edge; with nothing beyond, the object may end anywhere in this wedge
+    to_next = (n_less & ~p_less) | (~n_less & ~p_less & n_tie & ~p_tie & np.isfinite(r_prev))
+    to_prev = (p_less & ~n_less) | (~n_less & ~p_less & p_tie & ~n_tie & np.isfinite(r_next))
     first = np.where(to_next, a - hw, np.where(to_prev, a + hw, a))
     # a concave corner: both walls keep falling away from it (a near occluder on one side
     # with a far wall on the other is no corner: the far wall's side holds the point)
@@ -211,20 +213,44 @@ def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max
     # chain per hit sector: its two points, then on to the next sector clockwise
     sec = scan.sector[hit]
     n = len(scan.table_m)
+    a = scan.angle_rad[hit]
     order = np.argsort(sec)
-    sec, r, first, second = sec[order], r[order], first[order], second[order]
+    sec, r, first, second, a = sec[order], r[order], first[order], second[order], a[order]
     # a sector's points run from its prev edge (second) to its next edge (first)
     ax, ay = px + r * np.cos(second), py + r * np.sin(second)
     bx, by = px + r * np.cos(first), py + r * np.sin(first)
-    segs = [(ax, ay, bx, by, r <= join_max_m)]
+    segs = [(ax, ay, bx, by, r <= join_max_m, True)]
     if len(sec) > 1:
         nxt = np.roll(np.arange(len(sec)), -1)
+        prv = np.roll(np.arange(len(sec)), 1)
         adjacent = (sec[nxt] - sec) % n == 1
         near = (r <= join_max_m) & (r[nxt] <= join_max_m)
-        segs.append((bx, by, ax[nxt], ay[nxt], adjacent & near))
-    for x0, y0, x1, y1, use in segs:
+        segs.append((bx, by, ax[nxt], ay[nxt], adjacent & near, True))
+        # the last sector of a wall (its point on the edge towards the wall, nothing of that
+        # wall beyond): the wall goes on into the wedge for all the reading says, so it is
+        # drawn on along the line from the neighbour's point, by one wedge width at most
+        hw = scan.half_width_rad
+        width = 2.0 * hw * r
+        for towards, other, edge in ((nxt, prv, a - hw), (prv, nxt, a + hw)):
+            placed = (np.isclose(first, edge) & np.isclose(second, edge) & (r <= join_max_m)
+                      & (r[towards] <= join_max_m)
+                      & (((sec[towards] - sec) % n == 1) | ((sec - sec[towards]) % n == 1)))
+            ends = placed & ~((((sec[other] - sec) % n == 1) | ((sec - sec[other]) % n == 1))
+                              & (np.abs(r[other] - r) < join_gap_m))
+            dx = np.where(towards is nxt, bx - ax[towards], ax - bx[towards])
+            dy = np.where(towards is nxt, by - ay[towards], ay - by[towards])
+            length = np.hypot(dx, dy)
+            ok = ends & (length > 1e-6)
+            if ok.any():
+                f = np.minimum(width / np.maximum(length, 1e-6), 1.0)
+                x0 = np.where(towards is nxt, bx, ax)
+                y0 = np.where(towards is nxt, by, ay)
+                segs.append((x0, y0, x0 + dx * f, y0 + dy * f, ok, False))
+    for x0, y0, x1, y1, use, gap_limited in segs:
         length = np.hypot(x1 - x0, y1 - y0)
-        use = use & (length > step_m) & (length < join_gap_m)
+        use = use & (length > step_m)
+        if gap_limited:
+            use = use & (length < join_gap_m)
         if not use.any():
             continue
         k = int(np.ceil(length[use].max() / step_m)) + 1
@@ -624,13 +650,15 @@ class WorldModel:
                 continue
             r_m = max(span / 2.0, 0.2)
             # the sensor sees the near side of a round thing, whose centre lies one radius
-            # behind its nearest point on the line from the rover: a centre that stays put as
-            # the view turns (the mean of the visible points slides round with the rover)
-            d = np.hypot(p[:, 0] - px, p[:, 1] - py)
-            k = int(np.argmin(d))
-            near = max(float(d[k]), 1e-6)
-            f = (near + r_m) / near
-            out.append((px + (p[k, 0] - px) * f, py + (p[k, 1] - py) * f, r_m,
+            # beyond its nearest range, in the mean direction of its points: a centre that
+            # stays put as the view turns (the mean of the visible points slides round with
+            # the rover) and moves smoothly (the nearest point jumps from sector to sector)
+            d = np.maximum(np.hypot(p[:, 0] - px, p[:, 1] - py), 1e-6)
+            ux = float(np.mean((p[:, 0] - px) / d))
+            uy = float(np.mean((p[:, 1] - py) / d))
+            norm = math.hypot(ux, uy) or 1.0
+            reach = float(d.min()) + r_m
+            out.append((px + ux / norm * reach, py + uy / norm * reach, r_m,
                         bool(free[c].any())))
         return out
 
