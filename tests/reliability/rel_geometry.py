@@ -84,10 +84,12 @@ def wall(increment_deg: float, n_used: int, half_span_deg: float = 30.0, range_c
 
 
 def wedge_points_m(angles_deg, increment_deg: float, range_m: float, n: int = 41) -> np.ndarray:
-    """ENU points along each wall sector's wedge at its reading (rover at 0, 0 facing east)."""
+    """ENU points along each wall sector's wedge at its reading (rover at 0, 0 facing east);
+    with n = 1, the sector's centre."""
     pts = []
+    fractions = np.linspace(-0.5, 0.5, n) if n > 1 else np.zeros(1)
     for a in angles_deg:
-        for f in np.linspace(-0.5, 0.5, n):
+        for f in fractions:
             enu = -math.radians(a + f * increment_deg)   # clockwise from the nose (east)
             pts.append((range_m * math.cos(enu), range_m * math.sin(enu)))
     return np.array(pts)

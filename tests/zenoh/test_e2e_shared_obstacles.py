@@ -55,13 +55,20 @@ def _dist_to_box(x, y):
     return math.hypot(dx, dy)
 
 
+def _dist_to_west_face(x, y):
+    """Distance (m) to the wall's west face, the side rover A looks at from (13, 16)."""
+    return math.hypot(BOX[0] - x, max(BOX[1] - y, 0.0, y - BOX[3])) if x <= BOX[0] else 0.0
+
+
 def _route_clear_of_box(points, clearance_m):
+    """True when the route never enters the box and keeps `clearance_m` from the face A saw
+    (its far corners nobody has seen, so B may round them closer)."""
     for (xa, ya), (xb, yb) in zip(points, points[1:]):
         n = max(1, int(math.hypot(xb - xa, yb - ya) / 0.05))
         for k in range(n + 1):
             t = k / n
-            d = _dist_to_box(xa + t * (xb - xa), ya + t * (yb - ya))
-            if d == 0.0 or d < clearance_m:
+            x, y = xa + t * (xb - xa), ya + t * (yb - ya)
+            if _dist_to_box(x, y) == 0.0 or (x <= BOX[0] and _dist_to_west_face(x, y) < clearance_m):
                 return False
     return True
 
