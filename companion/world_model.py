@@ -231,20 +231,23 @@ def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max
         # drawn on along the line from the neighbour's point, by one wedge width at most
         hw = scan.half_width_rad
         width = 2.0 * hw * r
-        for towards, other, edge in ((nxt, prv, a - hw), (prv, nxt, a + hw)):
+
+        def beside(k):
+            return ((sec[k] - sec) % n == 1) | ((sec - sec[k]) % n == 1)
+
+        # (neighbour the wall comes from, the other one, the edge the point sits on, our point,
+        # the neighbour's point nearest to ours)
+        for towards, other, edge, (x0, y0), (xn, yn) in (
+                (nxt, prv, a - hw, (bx, by), (ax[nxt], ay[nxt])),
+                (prv, nxt, a + hw, (ax, ay), (bx[prv], by[prv]))):
             placed = (np.isclose(first, edge) & np.isclose(second, edge) & (r <= join_max_m)
-                      & (r[towards] <= join_max_m)
-                      & (((sec[towards] - sec) % n == 1) | ((sec - sec[towards]) % n == 1)))
-            ends = placed & ~((((sec[other] - sec) % n == 1) | ((sec - sec[other]) % n == 1))
-                              & (np.abs(r[other] - r) < join_gap_m))
-            dx = np.where(towards is nxt, bx - ax[towards], ax - bx[towards])
-            dy = np.where(towards is nxt, by - ay[towards], ay - by[towards])
+                      & (r[towards] <= join_max_m) & beside(towards))
+            ends = placed & ~(beside(other) & (np.abs(r[other] - r) < join_gap_m))
+            dx, dy = x0 - xn, y0 - yn
             length = np.hypot(dx, dy)
             ok = ends & (length > 1e-6)
             if ok.any():
                 f = np.minimum(width / np.maximum(length, 1e-6), 1.0)
-                x0 = np.where(towards is nxt, bx, ax)
-                y0 = np.where(towards is nxt, by, ay)
                 segs.append((x0, y0, x0 + dx * f, y0 + dy * f, ok, False))
     for x0, y0, x1, y1, use, gap_limited in segs:
         length = np.hypot(x1 - x0, y1 - y0)
