@@ -86,6 +86,7 @@ class WorldConfig:
     decay_s: float = 600.0          # unseen cells fade to unknown (ray clearing removes ghosts in view)
     join_max_m: float = 9.0         # hits of adjacent sectors within this range are joined ...
     join_gap_m: float = 0.6         # ... when closer than this (2 * rover radius: no gap)
+    end_extend_max_m: float = 3.0   # a wall's last sector is drawn on into its wedge within this range
     cluster_gap_m: float = 0.5
     cluster_max_span_m: float = 1.5
     track_gate_m: float = 0.8
@@ -161,7 +162,7 @@ _RANGES = {
     "world.l_hit": (0.0, 10, False), "world.l_miss": (-10, 0.0, True),
     "world.l_min": (-50, 0.0, True), "world.l_max": (0.0, 50, False),
     "world.l_occupied": (-50, 50, True), "world.decay_s": (0.1, 1e6, True),
-    "world.join_max_m": (0.0, 100, True), "world.join_gap_m": (0.0, 10, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
+    "world.join_max_m": (0.0, 100, True), "world.join_gap_m": (0.0, 10, True), "world.end_extend_max_m": (0.0, 100, True), "world.cluster_gap_m": (0.01, 10, True), "world.cluster_max_span_m": (0.1, 100, True),
     "world.track_gate_m": (0.01, 10, True), "world.track_timeout_s": (0.05, 60, True),
     "world.mover_min_speed_mps": (0.0, 100, True), "world.mover_min_hits": (1, 1000, True),
     "world.mover_min_travel_m": (0.0, 100, True),

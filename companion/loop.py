@@ -557,8 +557,13 @@ class Companion:
         goal_i, goal_j = g0.cell_of(*g0.world_to_cell(*self.goal_m))
         if world.static[goal_j, goal_i]:
             return self._unreachable("goal inside a known obstacle")
+        # the mission in use is held to the new route's test less a quarter cell: a route that
+        # passed it and came back from the autopilot rounded is not "blocked" the next cycle
         uploaded_blocked = (self.uploaded_m is not None and not world.route_is_clear(
-            self._remaining_mission(pose), skip_m=world.res * 2))
+            self._remaining_mission(pose), skip_m=world.res * 2, slack_m=world.res * 0.25))
+        if uploaded_blocked:
+            log.debug("mission in use blocked (%s) near %s, item %s", world.last_block_kind,
+                      world.last_block_m, self.telemetry.mission_current)
         need_grid = (self.planner is None or uploaded_blocked
                      or now - self._last_grid_s >= lc.grid_update_period_s)
         try:
@@ -607,7 +612,7 @@ class Companion:
             # never upload a route known to be blocked: keep its clear beginning when that is
             # long enough (the map ahead sharpens as the rover gets closer), else hold
             self.counters["blocked_routes"] += 1
-            log.info("route blocked near %s", world.last_block_m)
+            log.info("route blocked (%s) near %s", world.last_block_kind, world.last_block_m)
             if now - self._last_forced_replan_s >= 1.0:
                 # the planner did not know: make it search again on the grid as it is now
                 self._last_forced_replan_s = now
@@ -694,6 +699,8 @@ class Companion:
         if self.uploaded_m is None:
             return "first mission"
         if uploaded_blocked:
+            if self._is_mission_in_use(wps):
+                return None   # the new route is the mission in use, and it passed the full test
             return "mission in use blocked"
         remaining = self._remaining_mission(pose)
         if now - self._last_upload_s < lc.min_upload_interval_s:
@@ -708,6 +715,16 @@ class Companion:
         if dev > lc.deviation_m:
             return f"route moved {dev:.2f} m"
         return None
+
+    def _is_mission_in_use(self, wps, tol_m: float = 0.02) -> bool:
+        """True when the waypoints `wps` (ENU) are those of the mission in use from its current
+        item on, each within `tol_m` (the autopilot's 1e-7 degree rounding)."""
+        cur = self.telemetry.mission_current
+        k = 0 if cur is None else max(cur - 1, 0)
+        rest = self.uploaded_m[k:]
+        wps = np.asarray(wps, dtype=float).reshape(-1, 2)
+        return (len(rest) == len(wps) and len(wps) > 0
+                and bool(np.all(np.hypot(*(rest - wps).T) <= tol_m)))
 
     def _upload(self, wps, reason: str, to_goal: bool) -> None:
         if reason == "mission in use blocked" and self.telemetry.mode == "AUTO":

@@ -195,7 +195,8 @@ def sector_points(scan: Scan, px: float, py: float, beyond_m: float = 0.0
 
 
 def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max_m: float,
-                   step_m: float, beyond_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                   step_m: float, beyond_m: float = 0.0, extend_max_m: float | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """ENU points (x_m, y_m) a scan saw occupied from the pose (px, py): each hit sector's
     nearest point (`nearest_angles`), and the segments between the points of angularly adjacent
     sectors that lie less than `join_gap_m` apart within `join_max_m` of the rover, sampled every
@@ -203,7 +204,10 @@ def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max
     between the points of one wall that a planner would squeeze through). Points are taken
     `beyond_m` past the reading along the ray: a surface point lies on the edge of its
     obstacle, and one exactly on a cell boundary (a wall on a grid line) then marks the cell
-    behind the surface, not the free cell in front of it."""
+    behind the surface, not the free cell in front of it. A wall's last sector is drawn on
+    into its wedge (where the wall may go on, for all the reading says) only within
+    `extend_max_m` (default `join_max_m`): far off the wedge is wide, and drawing it would
+    close a gap the rover fits through before it comes near enough to see it."""
     hit = ~scan.nothing
     r = scan.range_m[hit] + beyond_m
     first, second = nearest_angles(scan)
@@ -228,9 +232,10 @@ def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max
         segs.append((bx, by, ax[nxt], ay[nxt], adjacent & near, True))
         # the last sector of a wall (its point on the edge towards the wall, nothing of that
         # wall beyond): the wall goes on into the wedge for all the reading says, so it is
-        # drawn on along the line from the neighbour's point, by one wedge width at most
+        # drawn on along the line from the neighbour's point
         hw = scan.half_width_rad
         width = 2.0 * hw * r
+        extend_max_m = join_max_m if extend_max_m is None else min(extend_max_m, join_max_m)
 
         def beside(k):
             return ((sec[k] - sec) % n == 1) | ((sec - sec[k]) % n == 1)
@@ -240,15 +245,22 @@ def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max
         for towards, other, edge, (x0, y0), (xn, yn) in (
                 (nxt, prv, a - hw, (bx, by), (ax[nxt], ay[nxt])),
                 (prv, nxt, a + hw, (ax, ay), (bx[prv], by[prv]))):
-            placed = (np.isclose(first, edge) & np.isclose(second, edge) & (r <= join_max_m)
+            placed = (np.isclose(first, edge) & np.isclose(second, edge) & (r <= extend_max_m)
                       & (r[towards] <= join_max_m) & beside(towards))
             ends = placed & ~(beside(other) & (np.abs(r[other] - r) < join_gap_m))
             dx, dy = x0 - xn, y0 - yn
             length = np.hypot(dx, dy)
             ok = ends & (length > 1e-6)
             if ok.any():
-                f = np.minimum(width / np.maximum(length, 1e-6), 1.0)
-                segs.append((x0, y0, x0 + dx * f, y0 + dy * f, ok, False))
+                # on along the wall's line to the wedge's far edge (seen obliquely, a wedge
+                # spans more wall than its width), two wedge widths at most
+                ux, uy = dx / np.maximum(length, 1e-6), dy / np.maximum(length, 1e-6)
+                far = 2.0 * a - edge
+                ex, ey = np.cos(far), np.sin(far)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = ((px - x0) * ey - (py - y0) * ex) / (ux * ey - uy * ex)
+                t = np.where(np.isfinite(t) & (t > 0.0), np.minimum(t, 2.0 * width), width)
+                segs.append((x0, y0, x0 + ux * t, y0 + uy * t, ok, False))
     for x0, y0, x1, y1, use, gap_limited in segs:
         length = np.hypot(x1 - x0, y1 - y0)
         use = use & (length > step_m)
@@ -342,6 +354,7 @@ class WorldModel:
         self._priors: list[GridMap] = []    # kept to lay them again on a grown grid
         self._fences: list[dict] = []
         self.last_block_m: tuple[float, float] | None = None  # where route_is_clear failed
+        self.last_block_kind = ""   # and by what: "mover", "off-grid" or "occupied"
         self.version = 0
         self.scans = 0
         self.last_scan_s: float | None = None
@@ -557,7 +570,7 @@ class WorldModel:
         lo[miss] += cfg.l_miss
         # hits: where on each wedge the nearest surface lies, joined along walls
         hx, hy = surface_points(scan, px, py, cfg.join_gap_m, cfg.join_max_m, self.res * 0.5,
-                                self.res * BEYOND_CELLS)
+                                self.res * BEYOND_CELLS, cfg.end_extend_max_m)
         hi_, hj_ = self._cells_of(hx, hy)
         on = (hi_ >= 0) & (hi_ < self.shape[1]) & (hj_ >= 0) & (hj_ < self.shape[0])
         hi_, hj_ = hi_[on], hj_[on]
@@ -763,21 +776,35 @@ class WorldModel:
         return sensed
 
     def hard_grid(self, without_movers: bool | None = None) -> np.ndarray:
-        """Occupancy inflated by the rover radius: a rover centre in a True cell touches.
-        Confirmed movers are left out (see `_sensed_without_movers`) when asked (default:
+        """Occupancy inflated by the rover radius: a rover centre in a True cell touches (off
+        the grid counts as occupied, so a band along the border is True). Confirmed movers are
+        left out (see `_sensed_without_movers`) when asked (default:
         `WorldConfig.remove_movers`)."""
         if without_movers is None:
             without_movers = self.cfg.remove_movers
         if not without_movers:
-            return self._static_hard | self._sensed_hard
-        return self._static_hard | _dilate(self._sensed_without_movers(), self._hard_disk)
+            hard = self._static_hard | self._sensed_hard
+        else:
+            hard = self._static_hard | _dilate(self._sensed_without_movers(), self._hard_disk)
+        # off the grid counts as blocked (as in `route_is_clear`): the cells whose centre lies
+        # within the rover radius of an off-grid centre straight across the border
+        b = self._hard_disk.shape[0] // 2
+        b = b if b > 0 and self._hard_disk[b, 0] else b - 1
+        if b > 0:
+            hard[:b, :] = hard[-b:, :] = True
+            hard[:, :b] = hard[:, -b:] = True
+        return hard
 
-    def route_is_clear(self, points_m, skip_m: float = 0.0, movers_within_m: float = 3.0) -> bool:
+    def route_is_clear(self, points_m, skip_m: float = 0.0, movers_within_m: float = 3.0,
+                       slack_m: float = 0.0) -> bool:
         """True when the polyline `points_m` (ENU) keeps the rover radius from every occupied
         cell centre, sampled every half cell, ignoring its first `skip_m` metres (the rover may
         stand near a wall), and keeps rover radius + mover radius from every confirmed mover
         over its first `movers_within_m` metres (farther on, the mover will have moved).
-        Off-grid counts as blocked."""
+        Off-grid counts as blocked. `slack_m` shrinks the rover radius for the test: a route
+        that passed the full test must not fail the next cycle on a centimetre of rounding
+        (waypoints come back from the autopilot in 1e-7 degrees)."""
+        radius_m = self.cfg.rover_radius_m - max(slack_m, 0.0)
         pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
         if len(pts) == 0:
             return False
@@ -792,14 +819,14 @@ class WorldModel:
         near_part = s[keep & (along <= movers_within_m)]
         for t in (self.movers() if self.cfg.remove_movers else ()):
             if len(near_part) and np.hypot(near_part[:, 0] - t.x_m, near_part[:, 1] - t.y_m).min() \
-                    < t.r_m + self.cfg.rover_radius_m:
-                self.last_block_m = (t.x_m, t.y_m)
+                    < t.r_m + radius_m:
+                self.last_block_m, self.last_block_kind = (t.x_m, t.y_m), "mover"
                 return False
         s = s[keep]
         if len(s) == 0:
             return True
         # cells whose centre lies within the rover radius of a sample point
-        k = int(math.ceil(self.cfg.rover_radius_m / self.res)) + 1
+        k = int(math.ceil(radius_m / self.res)) + 1
         dj, di = np.mgrid[-k:k + 1, -k:k + 1]
         di, dj = di.ravel(), dj.ravel()
         i0, j0 = self._cells_of(s[:, 0], s[:, 1])
@@ -807,11 +834,11 @@ class WorldModel:
         jj = j0[:, None] + dj[None, :]
         cx = self.origin[0] + (ii + 0.5) * self.res
         cy = self.origin[1] + (jj + 0.5) * self.res
-        near = np.hypot(cx - s[:, 0:1], cy - s[:, 1:2]) < self.cfg.rover_radius_m
+        near = np.hypot(cx - s[:, 0:1], cy - s[:, 1:2]) < radius_m
         ii, jj = ii[near], jj[near]
         on = (ii >= 0) & (ii < self.shape[1]) & (jj >= 0) & (jj < self.shape[0])
         if not on.all():
-            self.last_block_m = None
+            self.last_block_m, self.last_block_kind = None, "off-grid"
             return False
         sensed = (self._sensed_without_movers() if self.tracks and self.cfg.remove_movers
                   else None)
@@ -821,6 +848,7 @@ class WorldModel:
         if bad.any():
             k = int(np.argmax(bad))
             self.last_block_m = (float(self.xs_m[ii[k]]), float(self.ys_m[jj[k]]))
+            self.last_block_kind = "occupied"
             return False
         return True
 

@@ -83,7 +83,7 @@ def run_closed_loop(world: str, *, use_map: bool = False, speedup: float = 4.0,
         conn = _wait_ready(sim, 60.0)
         gx, gy = goal if goal is not None else world_goal(world)
         args = ["companion", "--mavlink", conn, "--goal-enu", f"{gx},{gy}", "--no-zenoh",
-                "--auto-arm", "--log-level", "INFO"]
+                "--auto-arm", "--log-level", os.environ.get("RP_E2E_LOG_LEVEL", "INFO")]
         if use_map:
             args += ["--map", str(WORLDS / f"{world}.toml")]
         comp = subprocess.Popen(RP + args + list(map(str, companion_args)),

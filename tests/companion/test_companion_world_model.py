@@ -228,7 +228,20 @@ def test_incremental_hard_grid_matches_full_dilation():
         t = 0.1 * k
         wm.integrate(scan_msg(circle_ring(3.0, -2.0 + 0.5 * t, 0.3)), 0.0, 0.0, 0.0, now_s=t)
     full = _dilate(wm.logodds > wm.cfg.l_occupied, wm._hard_disk)
-    assert np.array_equal(wm.hard_grid(), wm._static_hard | full)
+    inner = (slice(2, -2), slice(2, -2))   # radius 0.3 m at 0.1 m: a 2-cell border band
+    assert np.array_equal(wm.hard_grid()[inner], (wm._static_hard | full)[inner])
+
+
+def test_hard_grid_border_agrees_with_route_check():
+    # off-grid counts as blocked in the route check; the hard grid's border band says the same
+    # of every cell centre: a route the planner can draw is one the check lets through
+    wm = model()   # x from -15 m, 0.1 m cells, rover radius 0.3 m
+    hard = wm.hard_grid()
+    assert hard[:2, :].all() and hard[:, :2].all() and hard[-2:, :].all() and hard[:, -2:].all()
+    assert not hard[2:-2, 2:-2].any()
+    for i in range(5):   # cell centres 0.05, 0.15, ... m from the west border
+        x_m = -15.0 + (i + 0.5) * 0.1
+        assert wm.route_is_clear([[x_m, 0.0]]) == (not hard[150, i]), i
 
 
 def wall_ring(y_wall_m, x0_m, x1_m, px=0.0, py=0.0, yaw=0.0):
@@ -249,6 +262,16 @@ def wall_ring(y_wall_m, x0_m, x1_m, px=0.0, py=0.0, yaw=0.0):
         if best * 100 <= MAX_CM:
             d[s] = int(round(best * 100))
     return d
+
+
+def test_route_check_slack_keeps_a_route_that_just_passed():
+    # one occupied cell centred at (0.05, 0.05); the rover radius is 0.3 m
+    wm = model()
+    wm.logodds[wm._cells_of(0.05, 0.05)[::-1]] = wm.cfg.l_max
+    assert wm.route_is_clear([[0.05, 0.36]])          # 0.31 m from the centre
+    assert not wm.route_is_clear([[0.05, 0.34]])      # 0.29 m
+    assert wm.route_is_clear([[0.05, 0.34]], slack_m=0.025)
+    assert not wm.route_is_clear([[0.05, 0.32]], slack_m=0.025)   # 0.27 m < 0.275 m
 
 
 def test_wall_at_a_grazing_angle_is_placed_where_it_is():
@@ -273,6 +296,34 @@ def test_wall_at_a_grazing_angle_is_placed_where_it_is():
     assert ys.min() >= 1.5 - wm.res and ys.max() <= 1.5 + wm.res
     covered = np.unique(np.floor(xs[(xs > 2.0) & (xs < 8.0)] / 0.5))
     assert len(covered) == 12
+
+
+@pytest.mark.parametrize("x_end_m", [2.0, 2.3, 2.6])
+def test_near_wall_end_is_drawn_to_the_edge_of_its_wedge(x_end_m):
+    # the wall y = 1.5 m ends at x_end_m, inside a 5 deg wedge whose reading (its minimum) only
+    # says the wall reaches that wedge: near the rover it is drawn on to the wedge's far edge,
+    # where the wall may still go on, and no farther
+    wm = model()
+    wm.integrate(scan_msg(wall_ring(1.5, 0.5, x_end_m)), 0.0, 0.0, 0.0, now_s=0.0)
+    xs = wm.xs_m[np.nonzero(wm.occupied())[1]]
+    bearing_deg = math.degrees(math.atan2(1.5, x_end_m))
+    far_edge_deg = 5 * math.floor(bearing_deg / 5 - 0.5) + 2.5
+    far_x_m = 1.5 / math.tan(math.radians(far_edge_deg))
+    assert xs.max() + 0.5 * wm.res >= x_end_m
+    assert xs.max() - 0.5 * wm.res <= far_x_m + wm.res
+
+
+@pytest.mark.parametrize("x_end_m", [4.0, 4.5, 5.0])
+def test_far_wall_end_is_not_drawn_into_its_wedge(x_end_m):
+    # beyond end_extend_max_m (3 m) a wedge is wide: drawing a wall on across it would close
+    # gaps the rover fits through before it comes near enough to see them
+    wm = model()
+    wm.integrate(scan_msg(wall_ring(1.5, 0.5, x_end_m)), 0.0, 0.0, 0.0, now_s=0.0)
+    xs = wm.xs_m[np.nonzero(wm.occupied())[1]]
+    assert xs.max() - 0.5 * wm.res <= x_end_m
+    wide = model(WorldConfig(end_extend_max_m=9.0))
+    wide.integrate(scan_msg(wall_ring(1.5, 0.5, x_end_m)), 0.0, 0.0, 0.0, now_s=0.0)
+    assert wide.xs_m[np.nonzero(wide.occupied())[1]].max() > xs.max()
 
 
 def test_head_on_wall_stays_on_the_centre_line():
