@@ -10,8 +10,8 @@ the companion exits 1 (goal unreachable), the rover never reached the goal and h
 
 Table: reached / collisions / min clearance / sim time / path length / missions / replans /
 wall time per scenario, and the totals; with `--json FILE` the rows (plus a "totals" row).
-Logs (sim.log, companion.log, results and run.png) of every failed scenario are kept in a
-temporary directory named at the end.
+Logs (sim.log, companion.log at INFO, the flight record record.jsonl, results and run.png) of
+every failed scenario are kept in a temporary directory named at the end.
 """
 
 from __future__ import annotations
@@ -93,7 +93,11 @@ def run_scenario(sc: Scenario, speedup: float, workdir: Path) -> dict:
            "reachable": sc.reachable}
     timeout_s = SIM_BUDGET_S / speedup + 60.0
     try:
-        with ClosedLoop(LoopSpec(world=sc.world, speedup=speedup, seed=sc.seed), workdir) as loop:
+        # INFO logs and a flight record, so that a failed scenario kept on disk can be read
+        spec = LoopSpec(world=sc.world, speedup=speedup, seed=sc.seed,
+                        companion_args=("--log-level", "INFO",
+                                        "--record", str(workdir / "record.jsonl")))
+        with ClosedLoop(spec, workdir) as loop:
             rc = loop.wait(timeout_s)
             sim = loop.finish()
             figures = loop.companion_figures()
