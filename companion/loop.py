@@ -546,6 +546,12 @@ class Companion:
             hard = hard | self.fleet.mask(world.xs_m, world.ys_m,
                                           world.cfg.rover_radius_m + world.cfg.margin_m,
                                           near_m=(pose.x_m, pose.y_m) if pose else None)
+        # sensed cells on the goal: a mover standing there, or the ghost of one that no ray has
+        # cleared since (behind Fig. 14's posts, from afar). The goal stays a goal: the route
+        # check stops the rover short of whatever is still there, and from nearer its sensor
+        # tells which it was. Only the static layers (map, fence) make the goal unreachable.
+        if world.open_sensed_around(hard, *self.goal_m):
+            log.debug("goal cells blocked by sensed occupancy only: planned to all the same")
         grid = GridMap(hard, world.res, world.origin)
         goal_cell = grid.cell_of(*grid.world_to_cell(*self.goal_m))
         return grid, goal_cell

@@ -795,6 +795,27 @@ class WorldModel:
             hard[:, :b] = hard[:, -b:] = True
         return hard
 
+    def open_sensed_around(self, hard: np.ndarray, x_m: float, y_m: float) -> bool:
+        """Clear, in `hard` (a `hard_grid()`), the cells within the rover radius of the ENU
+        point that only sensed occupancy blocks (the static layers and the border stay);
+        True when any was blocked."""
+        rs, cs = self._window(x_m, y_m, self.cfg.rover_radius_m + self.res)
+        dx = self.xs_m[cs][None, :] - x_m
+        dy = self.ys_m[rs][:, None] - y_m
+        disc = np.hypot(dx, dy) <= self.cfg.rover_radius_m + 0.5 * self.res
+        sub = hard[rs, cs]
+        clear = disc & sub & ~self._static_hard[rs, cs]
+        if not clear.any():
+            return False
+        b = self._hard_disk.shape[0] // 2   # keep the border band (see `hard_grid`)
+        rows = np.arange(rs.start, rs.stop)[:, None]
+        cols = np.arange(cs.start, cs.stop)[None, :]
+        clear &= ((rows >= b) & (rows < self.shape[0] - b) & (cols >= b)
+                  & (cols < self.shape[1] - b))
+        sub[clear] = False
+        hard[rs, cs] = sub
+        return bool(clear.any())
+
     def route_is_clear(self, points_m, skip_m: float = 0.0, movers_within_m: float = 3.0,
                        slack_m: float = 0.0) -> bool:
         """True when the polyline `points_m` (ENU) keeps the rover radius from every occupied

@@ -140,6 +140,30 @@ def test_prior_map_and_inflation_budget():
     assert not wm.route_is_clear([(5.0, 5.0), (5.0, 15.0)])
 
 
+def test_open_sensed_around_clears_only_sensed_cells():
+    # a sensed hit 0.2 m from a goal blocks it; a prior-map wall 0.2 m from another does too
+    occ = np.zeros((20, 20), dtype=bool)
+    occ[10, :] = True    # prior wall y in [10, 11)
+    cfg = WorldConfig(resolution_m=0.1, rover_radius_m=0.3, margin_m=0.1)
+    wm = WorldModel.around([(0.0, 0.0), (20.0, 20.0)], cfg)
+    wm.add_prior_map(GridMap(occ, resolution=1.0, origin=(0.0, 0.0)))
+    i, j = wm._cells_of(5.25, 5.05)
+    wm.logodds[j, i] = cfg.l_max
+    wm._refresh_hard(*wm._window(5.25, 5.05, 1.0))
+    hard = wm.hard_grid()
+
+    def cell(x, y):
+        i, j = wm._cells_of(x, y)
+        return int(j), int(i)
+
+    assert hard[cell(5.05, 5.05)] and hard[cell(5.05, 9.85)]
+    assert wm.open_sensed_around(hard, 5.05, 5.05)
+    assert not hard[cell(5.05, 5.05)]
+    assert hard[cell(5.45, 5.05)]    # beyond the rover radius of the goal: left as it is
+    assert not wm.open_sensed_around(hard, 5.05, 9.85)   # only the static layer blocks it
+    assert hard[cell(5.05, 9.85)]
+
+
 @pytest.mark.parametrize("offset_m", [0.0, 0.03, 0.05, 0.07])
 def test_minimum_gap_stays_passable(offset_m):
     # gap of exactly 2 * radius + 0.5 m between two walls, placed at sub-cell offsets
