@@ -31,8 +31,10 @@ Each cycle:
    use is replaced with the rover in HOLD; a route blocked further on is uploaded up to
    `blocked_standoff_m` short of the blockage when that leaves `min_prefix_m`; missions get
    shorter (to 8 items) while uploads take over 1 s of autopilot time.
-6. no route -> HOLD ("no route"); no route for `unreachable_after_s` -> STATUSTEXT
-   "unreachable", HOLD, exit 1.
+6. no route -> HOLD ("no route"); no route on the known map for `unreachable_after_s` ->
+   STATUSTEXT "unreachable", HOLD, exit 1. A search that fails only because of confirmed
+   movers (it succeeds without their cells), a goal a mover stands on, or a route check that
+   keeps failing, holds on the longer `blocked_give_up_s` clock instead.
 """
 
 from __future__ import annotations
@@ -140,6 +142,8 @@ class Companion:
         self._guard_ignored: set[int] = set()
         self._seeing_since: float | None = None
         self._blocked_since: float | None = None
+        self._movers_checked_s = -math.inf
+        self._movers_block = False
         self._last_grid_s = -math.inf
         self._last_forced_replan_s = -math.inf
         self._items_cap = cfg.mission.max_items
@@ -538,9 +542,9 @@ class Companion:
         self._guard_track = None
         return False
 
-    def _planning_inputs(self):
+    def _planning_inputs(self, without_movers: bool | None = None):
         world = self.world
-        hard = world.hard_grid()
+        hard = world.hard_grid(without_movers)
         if self.fleet is not None:   # obstacles other rovers have seen, grown by our radius
             pose = self.telemetry.pose()
             hard = hard | self.fleet.mask(world.xs_m, world.ys_m,
@@ -597,6 +601,8 @@ class Companion:
             if (reason == "unreachable" and self._no_route_since is not None
                     and now - self._no_route_since >= GROW_AFTER_S and self._grow_world(pose)):
                 return self._no_route(now, "grid grown")
+            if reason == "unreachable" and self._movers_in_the_way(pose, now):
+                reason = "movers in the way"
             if route is not None and "goal" in str(route.info.get("why", "")):
                 # the goal cell is blocked: for good only when the static layers block it
                 # (map, fence); a mover standing on it will leave
@@ -651,6 +657,30 @@ class Companion:
             return None
         self._upload(wps, reason, to_goal)
         return None
+
+    def _movers_in_the_way(self, pose, now: float) -> bool:
+        """True when the global search that just failed finds a way once the confirmed movers'
+        cells are taken out of the grid: movers in a gap (Fig. 14's ring) block it for now,
+        they do not make the goal unreachable. Searched at most once a second (the answer is
+        kept meanwhile); the rover holds while it is True, on the `blocked_give_up_s` clock."""
+        if now - self._movers_checked_s < 1.0:
+            return self._movers_block
+        self._movers_checked_s = now
+        self._movers_block = False
+        if not self.world.movers():
+            return False
+        grid, goal_cell = self._planning_inputs(without_movers=True)
+        g0 = self.world.grid_template()
+        x_c, y_c = g0.world_to_cell(pose.x_m, pose.y_m)
+        try:
+            route = make_planner(grid, goal_cell, self.cfg).update(
+                pose=(x_c, y_c, pose.yaw_rad), obstacles=[], now_s=now)
+        except (PlanningError, TypeError):
+            return False
+        self._movers_block = bool(route.found)
+        if self._movers_block:
+            log.info("no way past the movers for now (there is one without them)")
+        return self._movers_block
 
     def _grow_world(self, pose) -> bool:
         """Grow the grid by `world.pad_m` a side (up to `world.max_cells`) when the global

@@ -77,8 +77,10 @@ def run(args) -> int:
     first_leg_end_s = None
     console.print(f"bench soak: {WORLD} at x{speedup:g} for {minutes:g} min (logs in "
                   f"{workdir}); planner warmed up in {warm_up_planner():.1f} s", highlight=False)
-    with ClosedLoop(LoopSpec(world=WORLD, speedup=speedup, companion_goal=False),
-                    workdir) as loop:
+    # the companion at INFO: a leg that ends "unreachable" or a collision can be read back
+    spec = LoopSpec(world=WORLD, speedup=speedup, companion_goal=False,
+                    companion_args=("--log-level", "INFO"))
+    with ClosedLoop(spec, workdir) as loop:
         obs = loop.observer
         t0 = time.monotonic()
         next_rss = [t0]
