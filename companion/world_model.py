@@ -252,15 +252,11 @@ def surface_points(scan: Scan, px: float, py: float, join_gap_m: float, join_max
             length = np.hypot(dx, dy)
             ok = ends & (length > 1e-6)
             if ok.any():
-                # on along the wall's line to the wedge's far edge (seen obliquely, a wedge
-                # spans more wall than its width), two wedge widths at most
-                ux, uy = dx / np.maximum(length, 1e-6), dy / np.maximum(length, 1e-6)
-                far = 2.0 * a - edge
-                ex, ey = np.cos(far), np.sin(far)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    t = ((px - x0) * ey - (py - y0) * ex) / (ux * ey - uy * ex)
-                t = np.where(np.isfinite(t) & (t > 0.0), np.minimum(t, 2.0 * width), width)
-                segs.append((x0, y0, x0 + ux * t, y0 + uy * t, ok, False))
+                # one wedge width on at most (and no farther than the neighbour's point lies
+                # behind): seen obliquely a wedge spans more wall than that, but drawing all of
+                # it closes 1.2 m doors from 2 m away (measured in the doorways world)
+                f = np.minimum(width / np.maximum(length, 1e-6), 1.0)
+                segs.append((x0, y0, x0 + dx * f, y0 + dy * f, ok, False))
     for x0, y0, x1, y1, use, gap_limited in segs:
         length = np.hypot(x1 - x0, y1 - y0)
         use = use & (length > step_m)

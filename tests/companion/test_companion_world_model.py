@@ -323,18 +323,23 @@ def test_wall_at_a_grazing_angle_is_placed_where_it_is():
 
 
 @pytest.mark.parametrize("x_end_m", [2.0, 2.3, 2.6])
-def test_near_wall_end_is_drawn_to_the_edge_of_its_wedge(x_end_m):
+def test_near_wall_end_is_drawn_on_into_its_wedge(x_end_m):
     # the wall y = 1.5 m ends at x_end_m, inside a 5 deg wedge whose reading (its minimum) only
-    # says the wall reaches that wedge: near the rover it is drawn on to the wedge's far edge,
-    # where the wall may still go on, and no farther
-    wm = model()
-    wm.integrate(scan_msg(wall_ring(1.5, 0.5, x_end_m)), 0.0, 0.0, 0.0, now_s=0.0)
-    xs = wm.xs_m[np.nonzero(wm.occupied())[1]]
+    # says the wall reaches into that wedge: near the rover it is drawn on past the wedge's
+    # point, by one wedge width at most and never past the wedge's far edge
+    def reach(cfg):
+        wm = model(cfg)
+        wm.integrate(scan_msg(wall_ring(1.5, 0.5, x_end_m)), 0.0, 0.0, 0.0, now_s=0.0)
+        return wm.xs_m[np.nonzero(wm.occupied())[1]].max()
+
+    drawn, points_only = reach(WorldConfig()), reach(WorldConfig(end_extend_max_m=0.0))
+    width_m = math.hypot(x_end_m, 1.5) * math.radians(5.0)
     bearing_deg = math.degrees(math.atan2(1.5, x_end_m))
     far_edge_deg = 5 * math.floor(bearing_deg / 5 - 0.5) + 2.5
     far_x_m = 1.5 / math.tan(math.radians(far_edge_deg))
-    assert xs.max() + 0.5 * wm.res >= x_end_m
-    assert xs.max() - 0.5 * wm.res <= far_x_m + wm.res
+    assert drawn > points_only
+    assert drawn - points_only <= width_m + 0.1
+    assert drawn - 0.05 <= far_x_m + 0.1
 
 
 @pytest.mark.parametrize("x_end_m", [4.0, 4.5, 5.0])
