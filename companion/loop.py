@@ -32,7 +32,9 @@ Each cycle:
    `blocked_standoff_m` short of the blockage when that leaves `min_prefix_m`; missions get
    shorter (to 8 items) while uploads take over 1 s of autopilot time.
 6. no route -> HOLD ("no route"); no route on the known map for `unreachable_after_s` ->
-   STATUSTEXT "unreachable", HOLD, exit 1. A search that fails only because of confirmed
+   once per goal the sensed map beyond `CLEAR_KEEP_M` of the rover is forgotten and the
+   search starts again (ghosts of movers seen from afar can close a way); then STATUSTEXT
+   "unreachable", HOLD, exit 1. A search that fails only because of confirmed
    movers (it succeeds without their cells), a goal a mover stands on, or a route check that
    keeps failing, holds on the longer `blocked_give_up_s` clock instead.
 """
@@ -68,6 +70,7 @@ EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
 MOVER_GUARD_RANGE_M = 6.0   # movers farther than this are left to the planner
 MOVER_GUARD_NEAR_M = 2.0    # moving tracks this near count before they are confirmed movers
 MOVER_GUARD_MAX_S = 5.0     # one track holds the rover at most this long (autopilot s)
+CLEAR_KEEP_M = 2.0  # the sensed map within this of the rover survives the once-per-goal clear
 GROW_AFTER_S = 1.0   # the global search must fail this long (autopilot s) before the grid grows
 
 
@@ -142,6 +145,7 @@ class Companion:
         self._guard_ignored: set[int] = set()
         self._seeing_since: float | None = None
         self._blocked_since: float | None = None
+        self._map_cleared_for_goal = False
         self._movers_checked_s = -math.inf
         self._movers_block = False
         self._last_grid_s = -math.inf
@@ -289,6 +293,8 @@ class Companion:
         """Drive to (x_m, y_m) ENU from now on."""
         self.goal_m = (float(x_m), float(y_m))
         self._no_route_since = None
+        self._blocked_since = None
+        self._map_cleared_for_goal = False
         self._need_upload = "new goal"
         if self.world is not None and not self.world.contains_m(x_m, y_m):
             pad = self.cfg.world.pad_m
@@ -837,9 +843,28 @@ class Companion:
         log.debug("no route: %s", reason)
         self.hold("no route")
         if static and now - self._no_route_since >= self.cfg.loop.unreachable_after_s:
+            if not self._map_cleared_for_goal:
+                return self._clear_map_once(now)
             return self._unreachable(reason)
         if now - self._blocked_since >= self.cfg.loop.blocked_give_up_s:
             return self._unreachable(f"blocked for {self.cfg.loop.blocked_give_up_s:.0f} s")
+        return None
+
+    def _clear_map_once(self, now: float) -> None:
+        """Once per goal, before "unreachable": forget what was sensed beyond
+        `CLEAR_KEEP_M` of the rover (what it sees now comes back with the next scan), and
+        search again. A way closed only by ghosts of movers seen from afar opens; walls that
+        really close it are met again, and the goal is then given up."""
+        self._map_cleared_for_goal = True
+        pose = self.telemetry.pose()
+        if pose is None:
+            return None
+        n = self.world.forget_sensed(pose.x_m, pose.y_m, CLEAR_KEEP_M)
+        log.info("no way to the goal for %.0f s: forgot %d sensed cells beyond %.0f m of the "
+                 "rover, searching again", self.cfg.loop.unreachable_after_s, n, CLEAR_KEEP_M)
+        self._event("map_cleared", cells=n)
+        self._no_route_since = now
+        self.planner = None
         return None
 
     def _unreachable(self, reason: str) -> int:

@@ -449,6 +449,20 @@ class WorldModel:
         lo = np.array(self.origin)
         return lo, lo + np.array([self.shape[1], self.shape[0]]) * self.res
 
+    def forget_sensed(self, x_m: float, y_m: float, keep_within_m: float) -> int:
+        """Set every sensed cell farther than `keep_within_m` from the ENU point back to
+        unknown (the prior map and fence stay); returns how many occupied cells were forgotten.
+        The planner's last resort before "unreachable": what blocks the way may be ghosts of
+        movers seen from afar that no ray has passed through since."""
+        far = ((self.xs_m[None, :] - x_m) ** 2 + (self.ys_m[:, None] - y_m) ** 2
+               > keep_within_m ** 2)
+        forgotten = int(np.count_nonzero(far & (self.logodds > self.cfg.l_occupied)))
+        self.logodds[far] = 0.0
+        self._sensed_hard = _dilate((self.logodds > self.cfg.l_occupied) & ~self._near_static,
+                                    self._hard_disk)
+        self.version += 1
+        return forgotten
+
     def expanded(self, lo_m, hi_m) -> "WorldModel":
         """A copy of this model on a grid grown (whole cells, same alignment) to also cover
         the ENU box lo_m..hi_m: prior maps and fences laid again, sensed evidence, tracks,

@@ -256,6 +256,26 @@ def test_incremental_hard_grid_matches_full_dilation():
     assert np.array_equal(wm.hard_grid()[inner], (wm._static_hard | full)[inner])
 
 
+def test_forget_sensed_keeps_the_near_map_and_the_prior_map():
+    from companion.world_model import _dilate
+
+    occ = np.zeros((30, 30), dtype=bool)
+    occ[20, :] = True    # prior wall y in [20, 21)
+    cfg = WorldConfig(resolution_m=0.1, rover_radius_m=0.3, margin_m=0.1)
+    wm = WorldModel.around([(0.0, 0.0), (30.0, 30.0)], cfg)
+    wm.add_prior_map(GridMap(occ, resolution=1.0, origin=(0.0, 0.0)))
+    wm.integrate(scan_msg(ring(s0=150, s36=600)), 10.0, 10.0, 0.0, now_s=0.0)  # east 1.5, west 6 m
+    assert wm.is_blocked_m(11.55, 10.05) and wm.is_blocked_m(3.95, 10.05)
+    n = wm.forget_sensed(10.0, 10.0, 2.0)
+    assert n > 0
+    assert wm.is_blocked_m(11.55, 10.05)          # within 2 m: kept
+    assert not wm.is_blocked_m(3.95, 10.05)       # 6 m off: unknown again
+    assert wm.logodds[wm._cells_of(3.95, 10.05)[::-1]] == 0.0
+    assert wm.is_blocked_m(5.0, 20.5)             # the prior map stays
+    full = _dilate((wm.logodds > cfg.l_occupied) & ~wm._near_static, wm._hard_disk)
+    assert np.array_equal(wm._sensed_hard, full)
+
+
 def test_hard_grid_border_agrees_with_route_check():
     # off-grid counts as blocked in the route check; the hard grid's border band says the same
     # of every cell centre: a route the planner can draw is one the check lets through
