@@ -2,8 +2,8 @@
 
 Three sims of the same site and three companions, clients of one router, all real processes
 on loopback. A is parked beside the wall; B starts 17 m from it (lidar range 12 m) and drives
-past it: B's route must avoid the wall while B cannot have seen it itself. C is parked far
-off; `watch --once --json` sees all three.
+past it: while B cannot have seen the wall itself, its route must not cross the face A saw
+and must keep 0.3 m from it. C is parked far off; `watch --once --json` sees all three.
 """
 
 import json
@@ -55,20 +55,30 @@ def _dist_to_box(x, y):
     return math.hypot(dx, dy)
 
 
+A_AT = (13.0, 16.0)
+# A's 5 deg sectors cannot tell where in its last wedge the face ends: at the bottom corner,
+# 9.5 m off, a wedge is 0.83 m wide, and a wall end that far is drawn at the last sector's
+# point (drawn on into the wedge only within 3 m: far off that closes real gaps). The face A
+# resolves ends one wedge short of the corner.
+FACE_Y0 = BOX[1] + math.hypot(BOX[0] - A_AT[0], BOX[1] - A_AT[1]) * math.radians(5.0)
+
+
 def _dist_to_west_face(x, y):
-    """Distance (m) to the wall's west face, the side rover A looks at from (13, 16)."""
-    return math.hypot(BOX[0] - x, max(BOX[1] - y, 0.0, y - BOX[3])) if x <= BOX[0] else 0.0
+    """Distance (m) to the part of the wall's west face rover A resolves from (13, 16)."""
+    return math.hypot(BOX[0] - x, max(FACE_Y0 - y, 0.0, y - BOX[3])) if x <= BOX[0] else 0.0
 
 
 def _route_clear_of_box(points, clearance_m):
-    """True when the route never enters the box and keeps `clearance_m` from the face A saw
-    (its far corners nobody has seen, so B may round them closer)."""
+    """True when the route never crosses the face A saw and keeps `clearance_m` from it on
+    A's side. What A cannot have told B (the east and south faces nobody saw, the face's last
+    wedge A cannot resolve) B rounds on its own sensor when it gets there."""
     for (xa, ya), (xb, yb) in zip(points, points[1:]):
         n = max(1, int(math.hypot(xb - xa, yb - ya) / 0.05))
         for k in range(n + 1):
             t = k / n
             x, y = xa + t * (xb - xa), ya + t * (yb - ya)
-            if _dist_to_box(x, y) == 0.0 or (x <= BOX[0] and _dist_to_west_face(x, y) < clearance_m):
+            through = _dist_to_box(x, y) == 0.0 and FACE_Y0 <= y <= BOX[3]
+            if through or (x <= BOX[0] and _dist_to_west_face(x, y) < clearance_m):
                 return False
     return True
 
