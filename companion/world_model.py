@@ -785,6 +785,13 @@ class WorldModel:
             sensed[rs, cs] = sub
         return sensed
 
+    def _border_cells(self) -> int:
+        """Width (cells) of the band along the border that `hard_grid` marks: off the grid
+        counts as blocked (as in `route_is_clear`), so the cells whose centre lies within the
+        rover radius of an off-grid centre straight across the border."""
+        k = self._hard_disk.shape[0] // 2
+        return k if k > 0 and self._hard_disk[k, 0] else k - 1
+
     def hard_grid(self, without_movers: bool | None = None) -> np.ndarray:
         """Occupancy inflated by the rover radius: a rover centre in a True cell touches (off
         the grid counts as occupied, so a band along the border is True). Confirmed movers are
@@ -796,10 +803,7 @@ class WorldModel:
             hard = self._static_hard | self._sensed_hard
         else:
             hard = self._static_hard | _dilate(self._sensed_without_movers(), self._hard_disk)
-        # off the grid counts as blocked (as in `route_is_clear`): the cells whose centre lies
-        # within the rover radius of an off-grid centre straight across the border
-        b = self._hard_disk.shape[0] // 2
-        b = b if b > 0 and self._hard_disk[b, 0] else b - 1
+        b = self._border_cells()
         if b > 0:
             hard[:b, :] = hard[-b:, :] = True
             hard[:, :b] = hard[:, -b:] = True
@@ -817,7 +821,7 @@ class WorldModel:
         clear = disc & sub & ~self._static_hard[rs, cs]
         if not clear.any():
             return False
-        b = self._hard_disk.shape[0] // 2   # keep the border band (see `hard_grid`)
+        b = self._border_cells()   # the border band stays
         rows = np.arange(rs.start, rs.stop)[:, None]
         cols = np.arange(cs.start, cs.stop)[None, :]
         clear &= ((rows >= b) & (rows < self.shape[0] - b) & (cols >= b)

@@ -140,13 +140,21 @@ def test_prior_map_and_inflation_budget():
     assert not wm.route_is_clear([(5.0, 5.0), (5.0, 15.0)])
 
 
+def walled_model(size_m, wall_y_m):
+    """A model on [0, size_m]^2 at 0.1 m (rover 0.3 m, margin 0.1 m) with a 1 m prior-map
+    wall across it at y in [wall_y_m, wall_y_m + 1)."""
+    occ = np.zeros((size_m, size_m), dtype=bool)
+    occ[wall_y_m, :] = True
+    cfg = WorldConfig(resolution_m=0.1, rover_radius_m=0.3, margin_m=0.1)
+    wm = WorldModel.around([(0.0, 0.0), (float(size_m), float(size_m))], cfg)
+    wm.add_prior_map(GridMap(occ, resolution=1.0, origin=(0.0, 0.0)))
+    return wm
+
+
 def test_open_sensed_around_clears_only_sensed_cells():
     # a sensed hit 0.2 m from a goal blocks it; a prior-map wall 0.2 m from another does too
-    occ = np.zeros((20, 20), dtype=bool)
-    occ[10, :] = True    # prior wall y in [10, 11)
-    cfg = WorldConfig(resolution_m=0.1, rover_radius_m=0.3, margin_m=0.1)
-    wm = WorldModel.around([(0.0, 0.0), (20.0, 20.0)], cfg)
-    wm.add_prior_map(GridMap(occ, resolution=1.0, origin=(0.0, 0.0)))
+    wm = walled_model(20, 10)
+    cfg = wm.cfg
     i, j = wm._cells_of(5.25, 5.05)
     wm.logodds[j, i] = cfg.l_max
     wm._refresh_hard(*wm._window(5.25, 5.05, 1.0))
@@ -259,11 +267,8 @@ def test_incremental_hard_grid_matches_full_dilation():
 def test_forget_sensed_keeps_the_near_map_and_the_prior_map():
     from companion.world_model import _dilate
 
-    occ = np.zeros((30, 30), dtype=bool)
-    occ[20, :] = True    # prior wall y in [20, 21)
-    cfg = WorldConfig(resolution_m=0.1, rover_radius_m=0.3, margin_m=0.1)
-    wm = WorldModel.around([(0.0, 0.0), (30.0, 30.0)], cfg)
-    wm.add_prior_map(GridMap(occ, resolution=1.0, origin=(0.0, 0.0)))
+    wm = walled_model(30, 20)
+    cfg = wm.cfg
     wm.integrate(scan_msg(ring(s0=150, s36=600)), 10.0, 10.0, 0.0, now_s=0.0)  # east 1.5, west 6 m
     assert wm.is_blocked_m(11.55, 10.05) and wm.is_blocked_m(3.95, 10.05)
     n = wm.forget_sensed(10.0, 10.0, 2.0)
