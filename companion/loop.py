@@ -147,6 +147,7 @@ class Companion:
         self._blocked_since: float | None = None
         self._map_cleared_for_goal = False
         self._movers_checked_s = -math.inf
+        self._no_growth_why: str | None = None   # last reason logged for not growing
         self._movers_block = False
         self._last_grid_s = -math.inf
         self._last_forced_replan_s = -math.inf
@@ -692,8 +693,10 @@ class Companion:
         """Grow the grid by `world.pad_m` a side (up to `world.max_cells`) when the global
         search has failed for `GROW_AFTER_S` (a wall misjudged for a moment is no reason) but
         the free space around both the rover and the goal reaches the grid's
-        edge: without a map the way round may lie beyond the grid first drawn around them. A
-        goal (or rover) walled in by what is known stays unreachable: no growth helps it."""
+        edge, in different regions: without a map the way round may lie beyond the grid first
+        drawn around them. A goal (or rover) walled in by what is known stays unreachable, and
+        one in the rover's own region was missed for another reason: no growth helps them
+        (each step costs every later cycle time, so it is not spent on hope)."""
         w = self.world
         pad_m = max(self.cfg.world.pad_m, 10 * w.res)
         pad = int(math.ceil(pad_m / w.res))
@@ -703,11 +706,14 @@ class Companion:
             return False
         occ = self.planner.search_occupancy()   # what the failed search saw
         band = int(math.ceil((w.cfg.rover_radius_m + w.cfg.margin_m) / w.res)) + 2
-        for name, pt in (("rover", (pose.x_m, pose.y_m)), ("goal", self.goal_m)):
-            if not w.free_regions_reach_edge(occ, [pt], band):
-                log.info("the %s at (%.2f, %.2f) is walled in by what is known: no growth",
-                         name, *pt)
-                return False
+        why = w.growth_may_help(occ, ("rover", (pose.x_m, pose.y_m)), ("goal", self.goal_m),
+                                band)
+        if why is not None:
+            if why != self._no_growth_why:
+                log.info("no growth of the grid for the goal at (%.2f, %.2f): %s",
+                         *self.goal_m, why)
+            self._no_growth_why = why
+            return False
         lo, hi = w.extent_m()
         self.world = w.expanded(lo - pad_m, hi + pad_m)
         self.planner = None

@@ -491,29 +491,34 @@ class WorldModel:
         new.version = self.version + 1
         return new
 
-    def free_regions_reach_edge(self, blocked: np.ndarray, points_m, band_cells: int = 1
-                                ) -> bool:
-        """True when, in `blocked` (a grid of this shape), the free cells connected
-        (8-neighbour) to each ENU point (or to the nearest free cell within 3 cells of it) reach
-        the band of `band_cells` along the grid's edge (a planner that counts off-grid as
-        blocked inflates the edge itself): a route between points not found on this grid may
-        then lie beyond it. False as soon as one point is walled in (or has no free cell near)."""
-        labels, _ = ndimage.label(~blocked, structure=np.ones((3, 3), dtype=bool))
-        b = max(int(band_cells), 1)
-        edge = np.unique(np.concatenate([labels[:b, :].ravel(), labels[-b:, :].ravel(),
-                                         labels[:, :b].ravel(), labels[:, -b:].ravel()]))
+    def growth_may_help(self, blocked: np.ndarray, a: tuple[str, tuple[float, float]],
+                        b: tuple[str, tuple[float, float]], band_cells: int = 1) -> str | None:
+        """None when a grown grid may hold a way between two named ENU points (`a`, `b` =
+        (name, (x_m, y_m))) that `blocked` (a grid of this shape) has not: they lie in
+        different free regions and both regions reach the band of `band_cells` along the
+        grid's edge (a planner that counts off-grid as blocked inflates the edge itself).
+        Else why not: "<name> walled in" (its region stays inside the grid, or it has no free
+        cell within 3 cells) or "same region" (connected here: what failed was not the grid's
+        size). Regions are 4-connected: an 8-neighbour walk that never cuts a corner joins
+        the same cells."""
+        labels, _ = ndimage.label(~blocked)
+        w = max(int(band_cells), 1)
+        edge = np.unique(np.concatenate([labels[:w, :].ravel(), labels[-w:, :].ravel(),
+                                         labels[:, :w].ravel(), labels[:, -w:].ravel()]))
         edge = edge[edge > 0]
-        for x_m, y_m in points_m:
+        found = []
+        for name, (x_m, y_m) in (a, b):
             i, j = self._cells_of(x_m, y_m)
             rs, cs = self._window(x_m, y_m, 3.5 * self.res)
             sub = labels[rs, cs]
             if not (sub > 0).any():
-                return False
+                return f"{name} walled in"
             jj, ii = np.nonzero(sub > 0)
             k = int(np.argmin((jj + rs.start - int(j)) ** 2 + (ii + cs.start - int(i)) ** 2))
             if sub[jj[k], ii[k]] not in edge:
-                return False
-        return True
+                return f"{name} walled in"
+            found.append(sub[jj[k], ii[k]])
+        return "same region" if found[0] == found[1] else None
 
     # --- sensing -------------------------------------------------------------------------
     def integrate(self, msg, pose_x_m: float, pose_y_m: float, yaw_enu_rad: float,

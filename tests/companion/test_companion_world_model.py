@@ -406,13 +406,25 @@ def test_expanded_grid_keeps_what_was_seen_and_the_prior_map():
     assert np.array_equal(big.occupied()[10:40, 20:60], wm.occupied())
 
 
-def test_free_regions_reach_edge():
-    wm = WorldModel((0.0, 0.0), (50, 50), WorldConfig())
+def test_growth_may_help_only_between_regions_that_reach_the_edge():
+    wm = WorldModel((0.0, 0.0), (50, 50), WorldConfig())   # 0.1 m cells: 5 m x 5 m
     blocked = np.zeros((50, 50), dtype=bool)
     blocked[20:31, 20] = blocked[20:31, 30] = blocked[20, 20:31] = blocked[30, 20:31] = True
     inside, outside = (2.5, 2.5), (0.5, 0.5)
-    assert wm.free_regions_reach_edge(blocked, [outside, (4.5, 4.5)])
-    assert not wm.free_regions_reach_edge(blocked, [outside, inside])   # walled in
+    # a box: the point inside is walled in whichever side it is named on
+    assert wm.growth_may_help(blocked, ("rover", outside), ("goal", inside)) == "goal walled in"
+    assert wm.growth_may_help(blocked, ("rover", inside), ("goal", outside)) == "rover walled in"
+    # both outside the box: one region, so a failed search was not the grid's size
+    assert wm.growth_may_help(blocked, ("rover", outside), ("goal", (4.5, 4.5))) == "same region"
+    # a wall from edge to edge parts them: the way round may lie beyond the grid
+    wall = np.zeros((50, 50), dtype=bool)
+    wall[:, 25] = True
+    assert wm.growth_may_help(wall, ("rover", (0.5, 2.5)), ("goal", (4.5, 2.5))) is None
+    # a diagonal pinch joins nothing for a search that never cuts corners
+    pinch = wall.copy()
+    pinch[:, 25] = False
+    pinch[:25, 25] = pinch[25:, 26] = True   # (24, 25) and (25, 26) touch only at a corner
+    assert wm.growth_may_help(pinch, ("rover", (0.5, 2.5)), ("goal", (4.5, 2.5))) is None
 
 
 def test_occluding_edge_keeps_the_centre_line():
