@@ -14,7 +14,7 @@ Each cycle:
    sectors does not count: the rover is blind) -> HOLD and a STATUSTEXT naming the reason;
    resumes (re-upload, AUTO) when fresh again, after `sensor_warmup_s` of scans.
 2. goal reached (within `goal_tolerance_m`) -> HOLD, exit 0; a tracked mover about to come
-   within `mover_stop_m` of the rover (`Companion._mover_guard`) -> HOLD until it has passed.
+   within `mover_stop_m` of the rover (`mover_guard.MoverGuard`) -> HOLD until it has passed.
 3. `FusedPlanner.update` on the current world (the inflated grid is handed over every
    `grid_update_period_s`, or at once when the route in use is blocked).
 4. the route is stamped with the autopilot time at which it was planned; it is dropped
@@ -57,6 +57,7 @@ from companion.geodesy import Home, enu_to_geodetic, geodetic_to_enu
 from companion.link import CommandFailed, Link, LinkError
 from companion.mission import MissionClient, MissionError, items_to_enu, waypoint_items
 from companion.mission_files import mission_crc32
+from companion.mover_guard import MoverGuard
 from companion.shared_obstacles import FleetObstacles
 from companion.telemetry import Telemetry
 from companion.world_model import WorldModel
@@ -67,9 +68,6 @@ mavlink = ardupilotmega
 log = logging.getLogger(__name__)
 
 EXIT_REACHED, EXIT_UNREACHABLE = 0, 1
-MOVER_GUARD_RANGE_M = 6.0   # movers farther than this are left to the planner
-MOVER_GUARD_NEAR_M = 2.0    # moving tracks this near count before they are confirmed movers
-MOVER_GUARD_MAX_S = 5.0     # one track holds the rover at most this long (autopilot s)
 CLEAR_KEEP_M = 2.0  # the sensed map within this of the rover survives the once-per-goal clear
 GROW_AFTER_S = 1.0   # the global search must fail this long (autopilot s) before the grid grows
 
@@ -139,10 +137,9 @@ class Companion:
         self.holding_reason: str | None = None
         self._hold_sent = False
         self._no_route_since: float | None = None
-        self._mover_clear_since: float | None = None
-        self._guard_track = None
-        self._guard_since = 0.0
-        self._guard_ignored: set[int] = set()
+        lc, wc = cfg.loop, cfg.world
+        self.guard = MoverGuard(lc.mover_horizon_s, lc.mover_stop_m, lc.mover_clear_s,
+                                wc.rover_radius_m, wc.mover_min_hits, wc.mover_min_speed_mps)
         self._seeing_since: float | None = None
         self._blocked_since: float | None = None
         self._map_cleared_for_goal = False
@@ -489,65 +486,19 @@ class Companion:
         return self._plan_and_upload(pose, now)
 
     def _mover_guard(self, pose, now: float) -> bool:
-        """Stop (HOLD) while a tracked mover will come within `loop.mover_stop_m` of the
-        rover's edge in the next `loop.mover_horizon_s`, at constant velocities (the rover's
-        own from telemetry); resume once none has for `loop.mover_clear_s`. Movers are the
-        confirmed ones, any moving track within `MOVER_GUARD_NEAR_M`, and the track that caused
-        the stop until it has passed. The planner already
-        steers round movers; this is the last line for one that cuts in faster than a route can
-        be changed and uploaded, and a stopped rover is the safe state. True while holding."""
-        lc = self.cfg.loop
-        if lc.mover_horizon_s <= 0:
-            return False
+        """HOLD while `companion.mover_guard.MoverGuard` sees a tracked mover about to come
+        within `loop.mover_stop_m` of the rover's edge in the next `loop.mover_horizon_s`;
+        True while holding for it."""
         w = self.world
-        threat = None
-        # confirmed movers, the track that stopped us (until it has passed, even if it lost its
-        # confirmation), and any moving track already close: a late confirmation costs metres
-        near = [t for t in w.tracks if t.hits >= w.cfg.mover_min_hits and t.moved_in >= 1
-                and t.speed_mps >= w.cfg.mover_min_speed_mps
-                and math.hypot(t.x_m - pose.x_m, t.y_m - pose.y_m) < MOVER_GUARD_NEAR_M]
-        candidates = list(w.movers()) + [t for t in w.tracks if t is self._guard_track] + near
-        # a "mover" that has kept us stopped for MOVER_GUARD_MAX_S is no mover (a post whose
-        # hits jitter): the planner, which sees it in the grid, deals with it from then on
-        alive = {id(t) for t in w.tracks}
-        self._guard_ignored &= alive
-        for t in candidates:
-            if id(t) in self._guard_ignored:
-                continue
-            px, py = t.x_m - pose.x_m, t.y_m - pose.y_m
-            if math.hypot(px, py) > MOVER_GUARD_RANGE_M:
-                continue
-            vx, vy = t.vx_mps - pose.vx_mps, t.vy_mps - pose.vy_mps
-            vv = vx * vx + vy * vy
-            tc = 0.0 if vv < 1e-9 else min(max(-(px * vx + py * vy) / vv, 0.0), lc.mover_horizon_s)
-            gap = math.hypot(px + vx * tc, py + vy * tc) - t.r_m - w.cfg.rover_radius_m
-            closing = px * vx + py * vy < 0.0
-            if gap < lc.mover_stop_m and (closing or gap < 0.0):
-                threat = (t, gap, tc)
-                break
+        holding = self.holding_reason == "mover closing in"
+        hold, threat = self.guard.check(w.tracks, w.movers(), pose, now, holding)
         if threat is not None:
-            self._mover_clear_since = None
-            if threat[0] is not self._guard_track:
-                self._guard_track, self._guard_since = threat[0], now
-            elif now - self._guard_since > MOVER_GUARD_MAX_S:
-                log.info("track at (%.1f, %.1f) has held the rover %.0f s: no longer guarded",
-                         threat[0].x_m, threat[0].y_m, now - self._guard_since)
-                self._guard_ignored.add(id(threat[0]))
-                self._guard_track = None
-                return False
-            if self.holding_reason != "mover closing in":
-                t, gap, tc = threat
-                log.info("mover at (%.1f, %.1f) moving (%.2f, %.2f) m/s comes within %.2f m in "
-                         "%.1f s: stop", t.x_m, t.y_m, t.vx_mps, t.vy_mps, gap, tc)
+            t = threat.track
+            log.info("mover at (%.1f, %.1f) moving (%.2f, %.2f) m/s comes within %.2f m in "
+                     "%.1f s: stop", t.x_m, t.y_m, t.vx_mps, t.vy_mps, threat.gap_m, threat.in_s)
+        if hold:
             self.hold("mover closing in")
-            return True
-        if self.holding_reason == "mover closing in":
-            if self._mover_clear_since is None:
-                self._mover_clear_since = now
-            if now - self._mover_clear_since < lc.mover_clear_s:
-                return True
-        self._guard_track = None
-        return False
+        return hold
 
     def _planning_inputs(self, without_movers: bool | None = None):
         world = self.world
