@@ -252,6 +252,9 @@ def run(args) -> int:
     if args.check:
         return _check(args, cfg, key)
     log_handler, saver, recorder = _open_outputs(args)
+    from companion.loop import warm_up_planner
+
+    log.info("planner kernels loaded in %.1f s", warm_up_planner(cfg))
     try:
         link = Link(args.mavlink, signing_key=key,
                     heartbeat_period_s=1.0, link_timeout_s=cfg.link.heartbeat_timeout_s)

@@ -88,15 +88,12 @@ class GoalSpec:
         return geodetic_to_enu(self.lat_deg, self.lon_deg, home)
 
 
-def make_planner(grid: GridMap, goal_cells, cfg: Config):
-    """A `planner.fused.FusedPlanner` on `grid`: the occupancy already grown by the rover radius.
-
-    Because the grid carries the rover's size, the planner's own robot radius and inflation
-    are only the margin (`world.margin_m`), and its "is the rest of my path blocked" test sees
-    exactly what the companion's route check sees. `[planner]` keys of the config override any
-    FusedParams field.
-    """
-    from planner.fused import FusedParams, FusedPlanner
+def planner_params(cfg: Config):
+    """The companion's `planner.fused.FusedParams`: for a grid already grown by the rover
+    radius, so the planner's own robot radius and inflation are only the margin
+    (`world.margin_m`), and its "is the rest of my path blocked" test sees exactly what the
+    companion's route check sees. `[planner]` keys of the config override any field."""
+    from planner.fused import FusedParams
 
     w = cfg.world
     margin_cells = w.margin_m / w.resolution_m
@@ -108,7 +105,27 @@ def make_planner(grid: GridMap, goal_cells, cfg: Config):
     params = {"robot_radius_cells": margin_cells, "inflation_cells": margin_cells,
               "global_algorithm": "weighted-contour-astar", "predict_s": 1.5}
     params.update(cfg.planner)
-    return FusedPlanner(grid, goal_cells, FusedParams(**params))
+    return FusedParams(**params)
+
+
+def make_planner(grid: GridMap, goal_cells, cfg: Config):
+    """A `planner.fused.FusedPlanner` on `grid` (the occupancy already grown by the rover
+    radius) with `planner_params(cfg)`."""
+    from planner.fused import FusedPlanner
+
+    return FusedPlanner(grid, goal_cells, planner_params(cfg))
+
+
+def warm_up_planner(cfg: Config) -> float:
+    """Load every compiled kernel the companion's planner may call before the rover drives
+    (`planner.fused.warm_up`); wall seconds taken. Without it the first cycle of each rare
+    path loads one, or on a cold numba cache (the first run after an install) compiles it:
+    seconds in which the rover follows an old mission blind."""
+    from planner.fused import warm_up
+
+    t0 = time.perf_counter()
+    warm_up(planner_params(cfg))
+    return time.perf_counter() - t0
 
 
 class Companion:

@@ -678,3 +678,29 @@ def solve_fused(grid: GridMap, start, goal, *, obstacles=(), seed=None, should_s
     if not route.found:
         return PlanResult.not_found("fused", **info)
     return PlanResult(True, route.points, path_length(route.points), 0, 0, 0.0, "fused", info)
+
+
+def warm_up(params: FusedParams = FusedParams()) -> None:
+    """Load (or, on a cold numba cache, compile) every compiled kernel a `FusedPlanner` with
+    `params` may call, so that none is first compiled inside a replanning loop (a cold kernel
+    costs one cycle 0.1-5 s; loading a cached one ~10 ms). Runs a synthetic 120 x 120-cell
+    scene (a wall, movers on and near the route, a grid that changes and blocks the path),
+    then the detour's last check, which only a twice-failed APF reaches."""
+    n = 120
+    occ = np.zeros((n, n), dtype=bool)
+    occ[40:80, 60:64] = True
+    planner = FusedPlanner(GridMap(occ), (n - 10.0, n - 10.0), params)
+    pose = np.array([10.0, 10.0])
+    for k in range(8):
+        movers = [(40.0 + 2 * k, 40.0, 3.0, 3.0, 0.0),
+                  (pose[0] + 6.0, pose[1] + 6.0, 3.0, -1.0, -1.0)]
+        route = planner.update((float(pose[0]), float(pose[1]), 0.785), movers, 0.1 * k)
+        if route.found and len(route.points) > 1:
+            pose = np.asarray(route.points[min(3, len(route.points) - 1)], dtype=float)
+        if k == 3:   # a new wall across the way: reinflate, blocked path, repair or replan
+            occ2 = occ.copy()
+            occ2[20:100, 90:94] = True
+            occ2[55:65, 90:94] = False
+            planner.set_grid(GridMap(occ2))
+    _clear_enough(np.array([[10.0, 10.0], [30.0, 12.0]]), planner.grid,
+                  obstacle_array([(20.0, 14.0, 3.0)]), params.robot_radius_cells)

@@ -487,40 +487,14 @@ class ClosedLoop:
 
 
 def warm_up_planner() -> float:
-    """Compile (or load from numba's cache) the kernels the companion's planner uses; wall s.
-
-    The companion's first planning cycle otherwise compiles them while the sim's clock runs
-    (measured on a fresh clone: a 33 s cycle, then the rover held for "range sensor stale").
-    Runs the companion's planner (`planner.fused.FusedPlanner` with the companion's default
-    rover radius and inflation) on a small synthetic scene: a wall, two movers near the
-    route, a few cycles. After the first run numba's `cache=True` files make this a cache load.
-    """
+    """Compile (or load from numba's cache) the kernels the companion's planner uses, with
+    the default config (`companion.loop.warm_up_planner`); wall s. The companion does the same
+    before it connects, but compiling there on a cold cache (measured on a fresh clone: 33 s)
+    would run while the sim's clock runs; done here first, the companion loads them."""
     from companion.config import load_config
-    from planner.fused import FusedParams, FusedPlanner
-    from planner.grid import GridMap
+    from companion.loop import warm_up_planner as companion_warm_up
 
-    t0 = time.perf_counter()
-    cfg = load_config(None)
-    res = cfg.world.resolution_m
-    n = int(round(12.0 / res))
-    occ = np.zeros((n, n), dtype=bool)
-    occ[n // 3: 2 * n // 3, n // 2: n // 2 + 3] = True
-    grid = GridMap(occ, res, (0.0, 0.0))
-    goal = (n - 10.0, n - 10.0)
-    w = cfg.world
-    planner = FusedPlanner(grid, grid.cell_of(*goal), FusedParams(
-        robot_radius_cells=w.rover_radius_m / res,
-        inflation_cells=(w.rover_radius_m + w.margin_m) / res))
-    pose = [10.0, 10.0]
-    for k in range(6):
-        movers = [(n / 2 - 8.0 + k, n / 2 - 8.0, 0.3 / res, 0.3 / res, 0.0),
-                  (pose[0] + 6.0, pose[1] + 6.0, 0.3 / res, 0.0, 0.0)]
-        route = planner.update(pose=(pose[0], pose[1], 0.785), obstacles=movers, now_s=0.1 * k)
-        if route.found and len(route.points) > 1:
-            pose = [float(v) for v in route.points[min(3, len(route.points) - 1)]]
-        if k == 3:
-            planner.set_grid(grid)
-    return time.perf_counter() - t0
+    return companion_warm_up(load_config(None))
 
 
 def collision_kinds(sim_log: Path) -> dict[str, int]:
