@@ -2,9 +2,11 @@
 
 The planner already steers round movers; the guard is for one that cuts in faster than a
 route can be changed and uploaded. A stopped rover is the safe state, so it errs on stopping,
-with one way out: a "mover" that holds the rover for `MAX_HOLD_S` without going anywhere is
-no mover (a post whose hits jitter, a wall end seen from a new angle), and is ignored while it
-stays within `STAY_M` of where it was; once it has moved that far it is guarded again.
+with one way out: a "mover" that holds the rover for `MAX_HOLD_S` and has moved less than
+`HOLD_MOVED_M` meanwhile is no mover (a post whose hits jitter: the rover stands still, so
+its view of a fixed thing does not move), and is ignored while it stays within `STAY_M` of
+where it was; once it has moved that far it is guarded again. One that has moved during the
+hold is a mover (a slow one, or one waiting beside the rover) and keeps holding it.
 Times are autopilot seconds, positions ENU metres, velocities m/s.
 """
 
@@ -19,6 +21,7 @@ log = logging.getLogger(__name__)
 RANGE_M = 6.0     # movers farther than this are left to the planner
 NEAR_M = 2.0      # moving tracks this near count before they are confirmed movers
 MAX_HOLD_S = 5.0  # one track holds the rover at most this long without going anywhere
+HOLD_MOVED_M = 0.3  # ... "anywhere": this far from where it was when the hold began
 STAY_M = 0.6      # ... and is ignored from then on only while it stays this near
 
 
@@ -51,6 +54,7 @@ class MoverGuard:
         self.min_speed_mps = float(min_speed_mps)
         self.track = None               # the track holding the rover now
         self.since_s = 0.0              # ... since then
+        self.since_xy = (0.0, 0.0)      # ... where it was then (ENU m)
         self.clear_since_s: float | None = None
         self.ignored: dict[int, tuple[float, float]] = {}   # id(track) -> where it was ignored
 
@@ -79,14 +83,20 @@ class MoverGuard:
                 break
         if threat is not None:
             self.clear_since_s = None
-            if threat.track is not self.track:
-                self.track, self.since_s = threat.track, now_s
+            t = threat.track
+            if t is not self.track:
+                self.track, self.since_s, self.since_xy = t, now_s, (t.x_m, t.y_m)
             elif now_s - self.since_s > MAX_HOLD_S:
-                log.info("track at (%.1f, %.1f) has held the rover %.0f s: no longer guarded",
-                         threat.track.x_m, threat.track.y_m, now_s - self.since_s)
-                self.ignored[id(threat.track)] = (threat.track.x_m, threat.track.y_m)
-                self.track = None
-                return False, None
+                moved = math.hypot(t.x_m - self.since_xy[0], t.y_m - self.since_xy[1])
+                if moved >= HOLD_MOVED_M:   # a mover: hold on, and judge it again later
+                    self.since_s, self.since_xy = now_s, (t.x_m, t.y_m)
+                else:
+                    log.info("track at (%.1f, %.1f) has held the rover %.0f s without moving "
+                             "(%.2f m): no longer guarded", t.x_m, t.y_m, now_s - self.since_s,
+                             moved)
+                    self.ignored[id(t)] = (t.x_m, t.y_m)
+                    self.track = None
+                    return False, None
             return True, (None if holding else threat)
         if holding:
             if self.clear_since_s is None:

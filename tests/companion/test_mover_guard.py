@@ -72,3 +72,15 @@ def test_a_track_that_holds_without_going_anywhere_is_let_go_until_it_moves():
     hold, threat = g.check([post], [post], ROVER, t + 3.0, holding=False)
     assert hold and threat.track is post
     assert g.ignored == {}   # guarded again: off the ignored list
+
+
+def test_a_slow_mover_that_holds_the_rover_is_not_let_go():
+    g = _guard()
+    # 0.2 m/s straight at the rover, already close: it creeps 0.4 m in, then stands
+    slow = Track(x_m=0.95, y_m=0.0, r_m=0.2, vx_mps=-0.2, hits=9, moved_in=3)
+    t0 = 50.0
+    for k in range(0, 80):   # 8 s of cycles, the track creeping in (and then standing)
+        slow.x_m = max(0.95 - 0.02 * k, 0.55)
+        hold, _ = g.check([slow], [slow], ROVER, t0 + 0.1 * k, holding=k > 0)
+        assert hold, f"let go at {0.1 * k:.1f} s with the mover at {slow.x_m:.2f} m"
+    assert g.ignored == {}
