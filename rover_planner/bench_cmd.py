@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 
 SUITES = ("movingai", "paper", "fused", "companion", "scenarios", "zenoh", "soak")
 
@@ -49,7 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Import `rover_planner.bench_<suite>` and run it; a suite not built yet is bad input."""
+    """Import `rover_planner.bench_<suite>` and run it; a suite not built yet is bad input.
+    SIGTERM stops it as Ctrl-C does (children stopped, exit 130)."""
     from rover_planner.cli import CliError
 
     module_name = f"rover_planner.bench_{args.suite}"
@@ -59,4 +61,13 @@ def run(args: argparse.Namespace) -> int:
         if exc.name == module_name:
             raise CliError(f"suite {args.suite} is not built yet") from None
         raise
-    return int(module.run(args) or 0)
+
+    def on_term(_sig, _frame):
+        # the Ctrl-C path: every suite stops the processes it started in `finally`
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        return int(module.run(args) or 0)
+    finally:
+        signal.signal(signal.SIGTERM, old)
