@@ -252,9 +252,9 @@ def run(args) -> int:
     if args.check:
         return _check(args, cfg, key)
     log_handler, saver, recorder = _open_outputs(args)
-    from companion.loop import warm_up_planner
+    from companion.loop import warm_up_in_background
 
-    log.info("planner kernels loaded in %.1f s", warm_up_planner(cfg))
+    planner_ready = warm_up_in_background(cfg)   # kernels load while the link connects
     try:
         link = Link(args.mavlink, signing_key=key,
                     heartbeat_period_s=1.0, link_timeout_s=cfg.link.heartbeat_timeout_s)
@@ -282,7 +282,7 @@ def run(args) -> int:
         log_event("connected", conn=args.mavlink, sysid=link.target.sysid,
                   compid=link.target.compid)
         bus = _open_bus(args, link.target.sysid)
-        comp = Companion(cfg, link, goal, prior, bus)
+        comp = Companion(cfg, link, goal, prior, bus, planner_ready=planner_ready)
         _attach_outputs(comp, saver, recorder)
         try:
             rc = comp.run_forever() if goal is None else comp.run()

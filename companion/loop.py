@@ -44,6 +44,7 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import threading
 import time
 from dataclasses import dataclass
 
@@ -128,12 +129,33 @@ def warm_up_planner(cfg: Config) -> float:
     return time.perf_counter() - t0
 
 
+def warm_up_in_background(cfg: Config) -> threading.Event:
+    """Run `warm_up_planner` in a daemon thread; the event is set when it has finished (also
+    if it failed: the failure is logged and the planner's own errors come later). The link
+    meanwhile connects and heartbeats, and `Companion.cycle` holds ("planner loading")."""
+    ready = threading.Event()
+
+    def work() -> None:
+        try:
+            log.info("planner kernels loaded in %.1f s", warm_up_planner(cfg))
+        except Exception:
+            log.exception("planner warm-up failed")
+        finally:
+            ready.set()
+
+    threading.Thread(target=work, name="planner-warm-up", daemon=True).start()
+    return ready
+
+
 class Companion:
     """The companion process around one `Link` (see the module docstring)."""
 
     def __init__(self, cfg: Config, link: Link, goal: GoalSpec | None = None,
-                 prior_map: GridMap | None = None, bus=None) -> None:
+                 prior_map: GridMap | None = None, bus=None,
+                 planner_ready: threading.Event | None = None) -> None:
         self.cfg = cfg
+        #: set once the planner's kernels are loaded (`warm_up_in_background`); None = ready
+        self.planner_ready = planner_ready
         self.link = link
         self.bus = bus
         self.goal_spec = goal
@@ -499,6 +521,9 @@ class Companion:
             self._event("goal_reached", x_m=pose.x_m, y_m=pose.y_m)
             return EXIT_REACHED
         if self._mover_guard(pose, now):
+            return None
+        if self.planner_ready is not None and not self.planner_ready.is_set():
+            self.hold("planner loading")
             return None
         return self._plan_and_upload(pose, now)
 

@@ -68,9 +68,11 @@ def test_reboot_resyncs_and_arrives():
     assert re.search(r"uploaded \d+ waypoints \(autopilot re-sync\)", o.companion_log)
 
 
-def test_lidar_dropout_holds_then_resumes():
-    # every sector reads "no data": the companion is blind, must hold and never arrive
-    o = run_closed_loop("paper-fig14", use_map=True, speedup=SPEEDUP, timeout_s=60,
+def test_lidar_dropout_holds_and_never_drives():
+    # every sector reads "no data": the companion is blind, must hold and never arrive (30 s
+    # wall at x3 is 90 sim s, twice what the mapped drive takes; resuming when scans come back
+    # is tested in test_companion_protocol)
+    o = run_closed_loop("paper-fig14", use_map=True, speedup=SPEEDUP, timeout_s=30,
                         sim_args=["--lidar-dropout", "1.0"])
     assert o.rc is None  # still holding when stopped
     assert "HOLD: range sensor stale" in o.companion_log

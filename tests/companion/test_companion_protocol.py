@@ -148,6 +148,44 @@ def test_unsigned_autopilot_rejected_when_signing(autopilot):
         link.close()
 
 
+def test_no_mission_before_the_planner_is_loaded(autopilot):
+    """While the planner's kernels load (the CLI does it in the background), the companion is
+    on the link and holds; the first mission goes up once they are in."""
+    import threading
+    import time
+
+    from companion.config import Config
+    from companion.loop import Companion, GoalSpec
+
+    cfg = Config().with_overrides(auto_arm=True)
+    link = Link(f"tcp:127.0.0.1:{autopilot.port}")
+    link.wait_autopilot(10.0)
+    ready = threading.Event()
+    comp = Companion(cfg, link, GoalSpec(x_m=6.0, y_m=2.0), planner_ready=ready)
+    th = threading.Thread(target=comp.run, daemon=True)
+    th.start()
+    try:
+        deadline = time.monotonic() + 30.0
+        while comp.holding_reason != "planner loading" and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert comp.holding_reason == "planner loading"
+        cycles = comp.counters["cycles"]
+        while comp.counters["cycles"] < cycles + 20 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert comp.counters["cycles"] >= cycles + 20   # the loop runs meanwhile ...
+        assert comp.holding_reason == "planner loading" and not autopilot.mission  # ... and waits
+        assert autopilot.heard_companion_heartbeat is not None
+        ready.set()
+        deadline = time.monotonic() + 30.0
+        while not (autopilot.mission and autopilot.mode == AUTO) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert len(autopilot.mission) >= 2 and autopilot.mode == AUTO
+    finally:
+        comp.stop()
+        th.join(timeout=20)
+        link.close()
+
+
 def test_blind_rover_holds_within_1_5_s_and_resumes(autopilot):
     """The companion against a MAVLink peer whose range scans stop, then come back."""
     import threading
