@@ -521,6 +521,9 @@ class Companion:
             self._event("goal_reached", x_m=pose.x_m, y_m=pose.y_m)
             return EXIT_REACHED
         if self._mover_guard(pose, now):
+            # movers close by: a search failing now says nothing lasting about the map, so the
+            # 8 s "unreachable" clock starts again after the hold (the 120 s one runs on)
+            self._no_route_since = None
             return None
         if self.planner_ready is not None and not self.planner_ready.is_set():
             self.hold("planner loading")
