@@ -63,11 +63,7 @@ def test_demo_headless_json_reaches_the_goal(tmp_path):
     assert RESULT_KEYS <= set(written)
     assert written["world"] == "paper-dynamic-20"
     assert written["reached_goal"] is True, res.stderr[-3000:]
-    if written["collisions"]:
-        # a known, open defect of the companion (issues 6 and 8): it does not slow for a
-        # closing mover; the demo then exits 1 as it should, and this is reported as xfail
-        assert res.returncode == 1 and written["success"] is False
-        pytest.xfail(f"known defect: {written['collisions']} collision(s) with movers")
+    assert written["collisions"] == 0, res.stderr[-3000:]
     assert res.returncode == 0, res.stderr[-3000:]
     assert written["success"] is True and written["companion_exit_code"] == 0
     assert written["missions_uploaded"] >= 1

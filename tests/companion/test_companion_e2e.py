@@ -17,14 +17,10 @@ def assert_arrived(o):
     assert o.rc == 0, f"companion exit {o.rc}; log tail:\n{o.companion_log[-3000:]}"
     assert o.results.get("reached_goal") is True, o.results
     assert o.results["mode"] == "HOLD", o.results
-    if o.results["collisions"]:
-        # Arrival above is asserted hard; a collision is a known, open defect of the companion
-        # (issues 6 and 8): under load it can cut a waypoint corner inside its 0.1 m margin, or
-        # meet a mover its tracker confirmed too late to stop for. Reported as xfail with the
-        # run's figures.
-        pytest.xfail(f"known defect: {o.results['collisions']} collision(s), mover contacts "
-                     f"{o.results.get('mover_contacts')}, min clearance "
-                     f"{o.results.get('min_clearance_m')} m")
+    assert o.results["collisions"] == 0, (
+        f"{o.results['collisions']} collision(s), mover contacts "
+        f"{o.results.get('mover_contacts')}, min clearance {o.results.get('min_clearance_m')} m;"
+        f" companion log tail:\n{o.companion_log[-3000:]}")
 
 
 @pytest.mark.parametrize("world, use_map", [
@@ -49,10 +45,6 @@ def test_unreachable_goal_exits_1_in_hold_with_statustext():
     assert re.search(r"STATUSTEXT: rover-planner: goal unreachable", o.companion_log)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "known defect (issue 6 open): on a loaded 2-core machine, 20 % loss with 100 ms latency "
-    "sometimes times out enough uploads that the companion's 8 s no-route rule calls the goal "
-    "unreachable (seen once in three CI runs: 50 mission timeouts, exit 1)"))
 def test_lossy_slow_link_still_arrives():
     o = run_closed_loop("paper-fig14", use_map=True, speedup=SPEEDUP, timeout_s=240,
                         sim_args=["--loss", "0.2", "--latency-ms", "100"])
