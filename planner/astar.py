@@ -342,12 +342,15 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             while head[cur & mask] == -1:
                 cur += 1
         e = head[cur & mask]
-        if e != -1:  # the current bucket's pooled entries go into the array, then sorted
+        if e != -1:  # the current bucket's live pooled entries go into the array, then sorted
             while e != -1 and n < cap:
-                hf[n] = pf[e]
-                hg[n] = pg[e]
-                hv[n] = pv[e]
-                n += 1
+                ge = pg[e]
+                ve = pv[e]
+                if ge == g[ve]:  # else stale (g only falls): dropped here, not sorted
+                    hf[n] = pf[e]
+                    hg[n] = ge
+                    hv[n] = ve
+                    n += 1
                 pending -= 1
                 nxt = pnext[e]
                 pnext[e] = free_slot
@@ -357,6 +360,8 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             if e != -1:  # gathered in part: grow, resume, gather the rest, then sort
                 status = 3
                 break
+            if n == 0:  # every entry of the bucket was stale
+                continue
             shell_sort(hf, hg, hv, n)
         if done >= budget:
             status = 0
