@@ -243,6 +243,17 @@ def heuristic_units(dx, dy, octile, unit, diag):
     return np.int64(math.floor(unit * math.sqrt(dx * dx + dy * dy)))
 
 
+@njit(cache=True, inline="always")
+def row_of(v, inv_w):
+    """v // w for a flat index 0 <= v < 2^51 of a grid of width w, given inv_w = 1.0 / w.
+
+    No integer division (tens of cycles in the search's inner loop): (v + 0.5) / w lies at
+    least 0.5 / w from an integer, and the float product errs by under (v + 0.5) * 2^-52 / w,
+    less than that distance, so truncating it gives the exact quotient.
+    """
+    return np.int64((v + 0.5) * inv_w)
+
+
 #: g of a blocked cell in `search_kernel` (any negative value: free cells have g >= 0)
 BLOCKED = -1
 
@@ -321,6 +332,7 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
     needs = np.array(_MOVE_NEEDS, dtype=np.int64)
     gx = goal % wp
     gy = goal // wp
+    inv_wp = 1.0 / wp
     unreached = np.iinfo(np.int64).max
     mask = head.shape[0] - 1
     n = state[0]
@@ -380,8 +392,9 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             status = 1
             break
         gu = g[u]
-        rx = u % wp - gx
-        ry = u // wp - gy
+        uy = row_of(u, inv_wp)
+        rx = u - uy * wp - gx
+        ry = uy - gy
         free_bits = ((g[u + 1] >= 0) | ((g[u - 1] >= 0) << 1)
                      | ((g[u + wp] >= 0) << 2) | ((g[u - wp] >= 0) << 3))
         for k in range(8):

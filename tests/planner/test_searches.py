@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import dijkstra
 from planner import (GoalOccupied, GoalOutOfBounds, GridMap, StartOccupied, StartOutOfBounds,
                      plan)
 from planner.astar import (PAPER_PARAMS, STOP_POLL_EXPANSIONS, AStarParams, cost_units,
-                           grid_path_valid)
+                           grid_path_valid, row_of)
 from planner.improved_astar import ImprovedAStarParams, WeightedContourParams
 from planner.scenarios import SCENARIOS
 
@@ -329,3 +329,14 @@ def test_weighted_contour_with_a_huge_weight_is_still_valid_and_complete():
                  params=WeightedContourParams(weight=weight))
         assert w.found and grid_path_valid(sc.grid, w.path)
         assert w.length >= a.length - 1e-9
+
+
+def test_row_of_is_the_exact_integer_quotient():
+    # every multiple of the width and its neighbours, small and huge widths, up to near 2^51
+    for w in (1, 3, 7, 514, 1023, 65537, 2 ** 25 + 1):
+        inv = 1.0 / w
+        ks = np.unique(np.concatenate([np.arange(0, 2000), np.array([2 ** 51 // w - 1])]))
+        for k in ks:
+            for v in (k * w - 1, k * w, k * w + 1, k * w + w - 1):
+                if 0 <= v < 2 ** 51:
+                    assert row_of(int(v), inv) == v // w, (v, w)
