@@ -398,15 +398,16 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
         free_bits = ((g[u + 1] >= 0) | ((g[u - 1] >= 0) << 1)
                      | ((g[u + wp] >= 0) << 2) | ((g[u - wp] >= 0) << 3))
         for k in range(8):
-            if (free_bits & needs[k]) != needs[k]:
-                continue
             v = u + off[k]
+            gv = g[v]
+            # a blocked cell has gv < 0, so one test below refuses it; a diagonal that would
+            # cut a corner is made to look blocked (a select, not a second branch)
+            gv = gv if (free_bits & needs[k]) == needs[k] else BLOCKED
             step = unit if k < 4 else diag
             if weighted:
                 step = np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
             ng = gu + step
-            gv = g[v]
-            if ng >= gv:  # blocked (gv < 0), expanded, or no better
+            if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
                 continue
             if gv == unreached:
                 computed += 1
