@@ -442,12 +442,22 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
 
 
 @njit(cache=True)
-def initial_g(free):
-    """The kernel's g array of a padded flat free mask: unreached (int64 max) or `BLOCKED`."""
-    g = np.empty(free.size, dtype=np.int64)
+def initial_g(occupied):
+    """The kernel's g array of an occupancy grid (2-D bool, True = blocked): flat, padded with
+    a one-cell blocked border (the layout of `padded_free`), unreached (int64 max) on free
+    cells, `BLOCKED` elsewhere. One pass, straight from the grid (no padded mask first)."""
+    h, w = occupied.shape
+    wp = w + 2
+    g = np.empty((h + 2) * wp, dtype=np.int64)
     unreached = np.iinfo(np.int64).max
-    for i in range(free.size):
-        g[i] = unreached if free[i] else BLOCKED
+    g[:wp] = BLOCKED
+    g[(h + 1) * wp:] = BLOCKED
+    for r in range(h):
+        base = (r + 1) * wp
+        g[base] = BLOCKED
+        g[base + wp - 1] = BLOCKED
+        for c in range(w):
+            g[base + 1 + c] = BLOCKED if occupied[r, c] else unreached
     return g
 
 
@@ -507,9 +517,9 @@ class SearchState:
     `pnext` the entries of later buckets, chained from `head` (a ring of `n_buckets`).
     """
 
-    def __init__(self, free: np.ndarray, start: int, f_start: int, n_buckets: int):
-        n_cells = free.size
-        self.g = initial_g(free)
+    def __init__(self, occupied: np.ndarray, start: int, f_start: int, n_buckets: int):
+        self.g = initial_g(occupied)
+        n_cells = self.g.size
         self.parent = np.empty(n_cells, dtype=np.int32)
         cap = max(256, n_cells // 32)
         self.hf = np.empty(cap, dtype=np.int64)
@@ -542,14 +552,15 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
 
     `info["cost"]` is the path's cost in cells (the weighted cost when `height` is given).
     """
-    free, wp = padded_free(grid.occupied)
+    wp = grid.width + 2
+    n_cells = (grid.height + 2) * wp  # of the padded grid (`padded_free`'s layout)
     s = padded_index(start[0], start[1], wp)
     t = padded_index(goal[0], goal[1], wp)
     octile = heuristic == "octile"
     weighted = height is not None
     h_flat = padded_values(height) if weighted else np.zeros(1)
     max_factor = 1.0 + float(weight) * float(h_flat.max()) * 0.1 if weighted else 1.0
-    unit, diag = cost_units(free.size, max_factor)
+    unit, diag = cost_units(n_cells, max_factor)
     tx, ty = t % wp, t // wp
     f_start = int(heuristic_units(s % wp - tx, s // wp - ty, octile, unit, diag))
     # bucket width 1 / BUCKETS_PER_CELL cell (wider if the ring would pass MAX_BUCKETS); one
@@ -560,7 +571,7 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     while (max_jump >> shift) + 2 > MAX_BUCKETS:
         shift += 1
     n_buckets = 1 << int((max_jump >> shift) + 2).bit_length()
-    st = SearchState(free, s, f_start, n_buckets)
+    st = SearchState(grid.occupied, s, f_start, n_buckets)
     remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
