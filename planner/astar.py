@@ -409,8 +409,7 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             ng = gu + step
             if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
                 continue
-            if gv == unreached:
-                computed += 1
+            computed += np.int64(gv == unreached)  # no branch: first reach or improvement
             g[v] = ng
             parent[v] = u
             f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
