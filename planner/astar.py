@@ -262,45 +262,59 @@ BLOCKED = -1
 _MOVE_NEEDS = (1, 2, 4, 8, 5, 9, 6, 10)
 
 
+#: words per entry of the current bucket's array (f, g, cell) and of the pool (f, g, cell, next)
+CUR_WORDS = 3
+POOL_WORDS = 4
+
+
 @njit(cache=True)
-def shell_sort(hf, hg, hv, n):
-    """Sort hf/hg/hv[:n] best-last (smallest f, then larger g, at n - 1); Shell sort with
-    Ciura's gaps: in place, no allocation, fast on the few dozen entries of a bucket."""
+def shell_sort(cb, n):
+    """Sort the first n (f, g, cell) records of `cb` best-last (smallest f, then larger g, at
+    record n - 1); Shell sort with Ciura's gaps: in place, no allocation, fast on the few
+    dozen entries of a bucket."""
     for gap in (701, 301, 132, 57, 23, 10, 4, 1):
         for i in range(gap, n):
-            f = hf[i]
-            gval = hg[i]
-            v = hv[i]
+            q = 3 * i
+            f = cb[q]
+            gval = cb[q + 1]
+            v = cb[q + 2]
             j = i
-            while j >= gap and _before(hf[j - gap], hg[j - gap], f, gval):
-                hf[j] = hf[j - gap]
-                hg[j] = hg[j - gap]
-                hv[j] = hv[j - gap]
+            while j >= gap:
+                p = 3 * (j - gap)
+                if not _before(cb[p], cb[p + 1], f, gval):
+                    break
+                q = 3 * j
+                cb[q] = cb[p]
+                cb[q + 1] = cb[p + 1]
+                cb[q + 2] = cb[p + 2]
                 j -= gap
-            hf[j] = f
-            hg[j] = gval
-            hv[j] = v
+            q = 3 * j
+            cb[q] = f
+            cb[q + 1] = gval
+            cb[q + 2] = v
 
 
 @njit(cache=True, inline="always")
-def stack_insert(hf, hg, hv, n, f, gval, v):
-    """Insert (f, g, v) into hf/hg/hv[:n], kept sorted best-last (smallest f, then larger g,
-    at index n - 1); walks down from the top, so an entry at least as good as the top costs
-    O(1). The caller grows the arrays."""
+def stack_insert(cb, n, f, gval, v):
+    """Insert (f, g, v) into the first n records of `cb`, kept sorted best-last (smallest f,
+    then larger g, at record n - 1); walks down from the top, so an entry at least as good as
+    the top costs O(1). The caller grows the array."""
     j = n
-    while j > 0 and _before(hf[j - 1], hg[j - 1], f, gval):
-        hf[j] = hf[j - 1]
-        hg[j] = hg[j - 1]
-        hv[j] = hv[j - 1]
+    while j > 0 and _before(cb[3 * j - 3], cb[3 * j - 2], f, gval):
+        q = 3 * j
+        cb[q] = cb[q - 3]
+        cb[q + 1] = cb[q - 2]
+        cb[q + 2] = cb[q - 1]
         j -= 1
-    hf[j] = f
-    hg[j] = gval
-    hv[j] = v
+    q = 3 * j
+    cb[q] = f
+    cb[q + 1] = gval
+    cb[q + 2] = v
 
 
 @njit(cache=True)
 def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift, f_base,
-                  g, parent, hf, hg, hv, pf, pg, pv, pnext, head, state, budget):
+                  g, parent, cb, pool, head, state, budget):
     """Run up to `budget` A* expansions on integer costs (int64, one cell = `unit` units).
 
     `g` (padded, flat) is the one array per cell: `BLOCKED` (< 0) for an obstacle or the
@@ -314,14 +328,16 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
 
     Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
     heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
-    `head` of linked lists (pool pf/pg/pv/pnext, freed slots reused), O(1) per push; only
-    the current bucket lives in hf/hg/hv, an array sorted best-last (`shell_sort` when the
-    bucket becomes current, then `stack_insert`), popped from its end. With the octile
-    heuristic and unit costs a move raises f by 0 or by at least 2 - sqrt 2 cells (> a
-    bucket), so every push into the current bucket has the popped f and lands on top at once
-    (measured: no shifts); a binary heap there cost 1.5-2x more on the 512x512 maps. Equal f is exact
-    equality with integer costs, so the tie toward the deeper node acts on every plateau.
-    Lazy deletion: a popped entry whose g is stale is skipped.
+    `head` of linked lists (the pool: `POOL_WORDS` int64 per entry, (f, g, cell, next), one
+    record per entry so a push or a gather touches one cache line; freed slots reused), O(1)
+    per push; only the current bucket lives in `cb` (`CUR_WORDS` per entry, (f, g, cell)),
+    sorted best-last (`shell_sort` when the bucket becomes current, then `stack_insert`),
+    popped from its end. With the octile heuristic and unit costs a move raises f by 0 or by
+    at least 2 - sqrt 2 cells (> a bucket), so every push into the current bucket has the
+    popped f and lands on top at once (measured: no shifts); a binary heap there cost 1.5-2x
+    more on the 512x512 maps. Equal f is exact equality with integer costs, so the tie toward
+    the deeper node acts on every plateau. Lazy deletion: an entry whose g is stale (its cell
+    improved since) is dropped when its bucket is gathered, or skipped when popped.
 
     `state` = [current bucket size, expanded, computed, current bucket, pool entries pending,
     pool top, free-slot list head]. Returns 0 (budget used), 1 (goal closed), 2 (open list
@@ -342,8 +358,8 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
     pending = state[4]
     top = state[5]
     free_slot = state[6]
-    cap = hv.shape[0]
-    pool_cap = pv.shape[0]
+    cap = cb.shape[0] // CUR_WORDS
+    pool_cap = pool.shape[0] // POOL_WORDS
     done = 0
     status = 0
     while True:
@@ -356,16 +372,18 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
         e = head[cur & mask]
         if e != -1:  # the current bucket's live pooled entries go into the array, then sorted
             while e != -1 and n < cap:
-                ge = pg[e]
-                ve = pv[e]
+                q = POOL_WORDS * e
+                ge = pool[q + 1]
+                ve = pool[q + 2]
                 if ge == g[ve]:  # else stale (g only falls): dropped here, not sorted
-                    hf[n] = pf[e]
-                    hg[n] = ge
-                    hv[n] = ve
+                    j = CUR_WORDS * n
+                    cb[j] = pool[q]
+                    cb[j + 1] = ge
+                    cb[j + 2] = ve
                     n += 1
                 pending -= 1
-                nxt = pnext[e]
-                pnext[e] = free_slot
+                nxt = pool[q + 3]
+                pool[q + 3] = free_slot
                 free_slot = e
                 e = nxt
             head[cur & mask] = e
@@ -374,7 +392,7 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
                 break
             if n == 0:  # every entry of the bucket was stale
                 continue
-            shell_sort(hf, hg, hv, n)
+            shell_sort(cb, n)
         if done >= budget:
             status = 0
             break
@@ -382,8 +400,9 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             status = 3
             break
         n -= 1
-        gtop = hg[n]
-        u = hv[n]
+        j = CUR_WORDS * n
+        gtop = cb[j + 1]
+        u = cb[j + 2]
         if gtop > g[u]:
             continue
         expanded += 1
@@ -415,19 +434,20 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
             b = (f - f_base) >> shift
             if b == cur:
-                stack_insert(hf, hg, hv, n, f, ng, v)
+                stack_insert(cb, n, f, ng, v)
                 n += 1
             else:
                 if free_slot != -1:
                     e = free_slot
-                    free_slot = pnext[e]
+                    free_slot = pool[POOL_WORDS * e + 3]
                 else:
                     e = top
                     top += 1
-                pf[e] = f
-                pg[e] = ng
-                pv[e] = v
-                pnext[e] = head[b & mask]
+                q = POOL_WORDS * e
+                pool[q] = f
+                pool[q + 1] = ng
+                pool[q + 2] = v
+                pool[q + 3] = head[b & mask]
                 head[b & mask] = e
                 pending += 1
     state[0] = n
@@ -511,9 +531,9 @@ class SearchState:
     """Arrays of one resumable search on a padded grid (plain Python holder).
 
     `g` per padded cell in integer cost units (`BLOCKED` for obstacles and the border, the
-    int64 maximum for a free cell not reached yet); the sorted array
-    `hf` / `hg` / `hv` holds (f, g, cell) of the current bucket, the pool `pf` / `pg` / `pv` /
-    `pnext` the entries of later buckets, chained from `head` (a ring of `n_buckets`).
+    int64 maximum for a free cell not reached yet); `cb` holds the (f, g, cell) records of the
+    current bucket, `pool` the (f, g, cell, next) records of later buckets, chained from
+    `head` (a ring of `n_buckets`).
     """
 
     def __init__(self, occupied: np.ndarray, start: int, f_start: int, n_buckets: int):
@@ -521,28 +541,22 @@ class SearchState:
         n_cells = self.g.size
         self.parent = np.empty(n_cells, dtype=np.int32)
         cap = max(256, n_cells // 32)
-        self.hf = np.empty(cap, dtype=np.int64)
-        self.hg = np.empty(cap, dtype=np.int64)
-        self.hv = np.empty(cap, dtype=np.int32)
-        self.pf = np.empty(cap, dtype=np.int64)
-        self.pg = np.empty(cap, dtype=np.int64)
-        self.pv = np.empty(cap, dtype=np.int32)
-        self.pnext = np.empty(cap, dtype=np.int32)
-        self.head = np.full(n_buckets, -1, dtype=np.int32)
+        self.cb = np.empty(CUR_WORDS * cap, dtype=np.int64)
+        self.pool = np.empty(POOL_WORDS * cap, dtype=np.int64)
+        self.head = np.full(n_buckets, -1, dtype=np.int64)
         self.state = np.array([1, 0, 1, 0, 0, 0, -1], dtype=np.int64)
         self.g[start] = 0
         self.parent[start] = start
-        self.hf[0], self.hg[0], self.hv[0] = f_start, 0, start
+        self.cb[0], self.cb[1], self.cb[2] = f_start, 0, start
 
     def grow(self) -> None:
         """Double the capacity of the current bucket's array and of the pool, keeping entries."""
         n, top = int(self.state[0]), int(self.state[5])
-        for names, used in ((("hf", "hg", "hv"), n), (("pf", "pg", "pv", "pnext"), top)):
-            for name in names:
-                old = getattr(self, name)
-                new = np.empty(2 * len(old) + 16, dtype=old.dtype)
-                new[:used] = old[:used]
-                setattr(self, name, new)
+        for name, words, used in (("cb", CUR_WORDS, n), ("pool", POOL_WORDS, top)):
+            old = getattr(self, name)
+            new = np.empty(words * (2 * (len(old) // words) + 16), dtype=old.dtype)
+            new[:words * used] = old[:words * used]
+            setattr(self, name, new)
 
 
 def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_expansions,
@@ -576,9 +590,8 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])
         status = search_kernel(wp, t, octile, weighted, h_flat, float(weight),
-                               unit, diag, shift, f_start, st.g, st.parent,
-                               st.hf, st.hg, st.hv, st.pf, st.pg, st.pv, st.pnext, st.head,
-                               st.state, chunk)
+                               unit, diag, shift, f_start, st.g, st.parent, st.cb, st.pool,
+                               st.head, st.state, chunk)
         expanded, computed = int(st.state[1]), int(st.state[2])
         if status == 1:
             path = trace_path(st.parent, wp, s, t)
