@@ -257,6 +257,10 @@ def row_of(v, inv_w):
 #: g of a blocked cell in `search_kernel` (any negative value: free cells have g >= 0)
 BLOCKED = -1
 
+#: legal-move masks: bit 0..3 = the +x, -x, +y, -y neighbour is free; move k needs these bits
+#: (a diagonal needs both orthogonal neighbours: no corner cutting)
+_MOVE_NEEDS = (1, 2, 4, 8, 5, 9, 6, 10)
+
 
 #: words per entry of the current bucket's array (f, g, cell) and of the pool (f, g, cell, next)
 CUR_WORDS = 3
@@ -308,49 +312,8 @@ def stack_insert(cb, n, f, gval, v):
     cb[q + 2] = v
 
 
-@njit(cache=True, inline="always")
-def _relax(g, parent, cb, pool, head, u, v, ng, gv, hx, hy, octile, unit, diag, f_base, shift,
-           cur, n, top, free_slot, pending, computed):
-    """One move of `search_kernel` from u to v at cost ng (gv: v's g, or `BLOCKED` when the
-    move is illegal; (hx, hy): v's offset to the goal in cells). Returns the updated
-    (n, top, free_slot, pending, computed)."""
-    if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
-        return n, top, free_slot, pending, computed
-    computed += np.int64(gv == np.iinfo(np.int64).max)  # no branch: first reach or improvement
-    g[v] = ng
-    parent[v] = u
-    f = ng + heuristic_units(hx, hy, octile, unit, diag)
-    b = (f - f_base) >> shift
-    if b == cur:
-        stack_insert(cb, n, f, ng, v)
-        return n + 1, top, free_slot, pending, computed
-    if free_slot != -1:
-        e = free_slot
-        free_slot = pool[POOL_WORDS * e + 3]
-    else:
-        e = top
-        top += 1
-    q = POOL_WORDS * e
-    slot = b & (head.shape[0] - 1)
-    pool[q] = f
-    pool[q + 1] = ng
-    pool[q + 2] = v
-    pool[q + 3] = head[slot]
-    head[slot] = e
-    return n, top, free_slot, pending + 1, computed
-
-
-@njit(cache=True, inline="always")
-def _step(step, u, v, height, weight):
-    """Cost of the move u -> v whose length is `step` units: `step` itself, or with contour
-    `height` (not None) round(step * (1 + weight * (height[u] + height[v]) / 20))."""
-    if height is None:
-        return step
-    return np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
-
-
 @njit(cache=True)
-def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
+def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift, f_base,
                   g, parent, cb, pool, head, state, budget):
     """Run up to `budget` A* expansions on integer costs (int64, one cell = `unit` units).
 
@@ -360,11 +323,8 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
     move improves it (the relaxation test `ng < g[v]` skips it, and skips blocked cells), and
     each cell is expanded once (only its entry with the final g is not stale). Moves cost
     `unit` (orthogonal) and `diag` (= ceil(sqrt 2 * unit));
-    when `height` is not None, a move u->v costs
-    round(step * (1 + weight * (height[u] + height[v]) / 20)), never less than step, so the
-    heuristic stays consistent (numba compiles the plain search without that code: `height`
-    is typed None there). The eight moves are written out (`_relax`), so their offsets and
-    goal deltas are constants and the legality of each is a select, not a table look-up.
+    when `weighted`, a move u->v costs round(step * (1 + weight * (height[u] + height[v]) / 20)),
+    never less than step, so the heuristic stays consistent.
 
     Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
     heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
@@ -383,9 +343,13 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
     pool top, free-slot list head]. Returns 0 (budget used), 1 (goal closed), 2 (open list
     empty), 3 (bucket array or pool full: grow, resume).
     """
+    off, _, _, _ = neighbour_tables(wp)
+    mdx, mdy = move_deltas()
+    needs = np.array(_MOVE_NEEDS, dtype=np.int64)
     gx = goal % wp
     gy = goal // wp
     inv_wp = 1.0 / wp
+    unreached = np.iinfo(np.int64).max
     mask = head.shape[0] - 1
     n = state[0]
     expanded = state[1]
@@ -450,56 +414,42 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
         uy = row_of(u, inv_wp)
         rx = u - uy * wp - gx
         ry = uy - gy
-        # the four orthogonal neighbours' g (< 0: blocked); a blocked cell fails the
-        # relaxation test by itself, a diagonal that would cut a corner is made to look blocked
-        ge_ = g[u + 1]
-        gw_ = g[u - 1]
-        gn_ = g[u + wp]
-        gs_ = g[u - wp]
-        v = u + 1
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(unit, u, v, height, weight), ge_,
-            rx + 1, ry, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u - 1
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(unit, u, v, height, weight), gw_,
-            rx - 1, ry, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u + wp
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(unit, u, v, height, weight), gn_,
-            rx, ry + 1, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u - wp
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(unit, u, v, height, weight), gs_,
-            rx, ry - 1, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u + wp + 1
-        gv = g[v] if (ge_ | gn_) >= 0 else BLOCKED
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(diag, u, v, height, weight), gv,
-            rx + 1, ry + 1, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u - wp + 1
-        gv = g[v] if (ge_ | gs_) >= 0 else BLOCKED
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(diag, u, v, height, weight), gv,
-            rx + 1, ry - 1, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u + wp - 1
-        gv = g[v] if (gw_ | gn_) >= 0 else BLOCKED
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(diag, u, v, height, weight), gv,
-            rx - 1, ry + 1, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
-        v = u - wp - 1
-        gv = g[v] if (gw_ | gs_) >= 0 else BLOCKED
-        n, top, free_slot, pending, computed = _relax(
-            g, parent, cb, pool, head, u, v, gu + _step(diag, u, v, height, weight), gv,
-            rx - 1, ry - 1, octile, unit, diag, f_base, shift, cur, n, top, free_slot, pending,
-            computed)
+        free_bits = ((g[u + 1] >= 0) | ((g[u - 1] >= 0) << 1)
+                     | ((g[u + wp] >= 0) << 2) | ((g[u - wp] >= 0) << 3))
+        for k in range(8):
+            v = u + off[k]
+            gv = g[v]
+            # a blocked cell has gv < 0, so one test below refuses it; a diagonal that would
+            # cut a corner is made to look blocked (a select, not a second branch)
+            gv = gv if (free_bits & needs[k]) == needs[k] else BLOCKED
+            step = unit if k < 4 else diag
+            if weighted:
+                step = np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
+            ng = gu + step
+            if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
+                continue
+            computed += np.int64(gv == unreached)  # no branch: first reach or improvement
+            g[v] = ng
+            parent[v] = u
+            f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
+            b = (f - f_base) >> shift
+            if b == cur:
+                stack_insert(cb, n, f, ng, v)
+                n += 1
+            else:
+                if free_slot != -1:
+                    e = free_slot
+                    free_slot = pool[POOL_WORDS * e + 3]
+                else:
+                    e = top
+                    top += 1
+                q = POOL_WORDS * e
+                pool[q] = f
+                pool[q + 1] = ng
+                pool[q + 2] = v
+                pool[q + 3] = head[b & mask]
+                head[b & mask] = e
+                pending += 1
     state[0] = n
     state[1] = expanded
     state[2] = computed
@@ -621,7 +571,7 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     t = padded_index(goal[0], goal[1], wp)
     octile = heuristic == "octile"
     weighted = height is not None
-    h_flat = padded_values(height) if weighted else None
+    h_flat = padded_values(height) if weighted else np.zeros(1)
     max_factor = 1.0 + float(weight) * float(h_flat.max()) * 0.1 if weighted else 1.0
     unit, diag = cost_units(n_cells, max_factor)
     tx, ty = t % wp, t // wp
@@ -639,7 +589,7 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])
-        status = search_kernel(wp, t, octile, h_flat, float(weight),
+        status = search_kernel(wp, t, octile, weighted, h_flat, float(weight),
                                unit, diag, shift, f_start, st.g, st.parent, st.cb, st.pool,
                                st.head, st.state, chunk)
         expanded, computed = int(st.state[1]), int(st.state[2])
