@@ -267,6 +267,14 @@ CUR_WORDS = 3
 POOL_WORDS = 4
 
 
+@njit(cache=True, inline="always")
+def uidx(i):
+    """A non-negative array index as uint64: numba compiles no negative-index wraparound for
+    an unsigned index (an add and a select on every access otherwise, with the array's length
+    kept live). Every index in the kernel below is >= 0 by construction (a padded grid)."""
+    return np.uint64(i)
+
+
 @njit(cache=True)
 def shell_sort(cb, n):
     """Sort the first n (f, g, cell) records of `cb` best-last (smallest f, then larger g, at
@@ -275,23 +283,23 @@ def shell_sort(cb, n):
     for gap in (701, 301, 132, 57, 23, 10, 4, 1):
         for i in range(gap, n):
             q = 3 * i
-            f = cb[q]
-            gval = cb[q + 1]
-            v = cb[q + 2]
+            f = cb[uidx(q)]
+            gval = cb[uidx(q + 1)]
+            v = cb[uidx(q + 2)]
             j = i
             while j >= gap:
                 p = 3 * (j - gap)
-                if not _before(cb[p], cb[p + 1], f, gval):
+                if not _before(cb[uidx(p)], cb[uidx(p + 1)], f, gval):
                     break
                 q = 3 * j
-                cb[q] = cb[p]
-                cb[q + 1] = cb[p + 1]
-                cb[q + 2] = cb[p + 2]
+                cb[uidx(q)] = cb[uidx(p)]
+                cb[uidx(q + 1)] = cb[uidx(p + 1)]
+                cb[uidx(q + 2)] = cb[uidx(p + 2)]
                 j -= gap
             q = 3 * j
-            cb[q] = f
-            cb[q + 1] = gval
-            cb[q + 2] = v
+            cb[uidx(q)] = f
+            cb[uidx(q + 1)] = gval
+            cb[uidx(q + 2)] = v
 
 
 @njit(cache=True, inline="always")
@@ -300,16 +308,16 @@ def stack_insert(cb, n, f, gval, v):
     then larger g, at record n - 1); walks down from the top, so an entry at least as good as
     the top costs O(1). The caller grows the array."""
     j = n
-    while j > 0 and _before(cb[3 * j - 3], cb[3 * j - 2], f, gval):
+    while j > 0 and _before(cb[uidx(3 * j - 3)], cb[uidx(3 * j - 2)], f, gval):
         q = 3 * j
-        cb[q] = cb[q - 3]
-        cb[q + 1] = cb[q - 2]
-        cb[q + 2] = cb[q - 1]
+        cb[uidx(q)] = cb[uidx(q - 3)]
+        cb[uidx(q + 1)] = cb[uidx(q - 2)]
+        cb[uidx(q + 2)] = cb[uidx(q - 1)]
         j -= 1
     q = 3 * j
-    cb[q] = f
-    cb[q + 1] = gval
-    cb[q + 2] = v
+    cb[uidx(q)] = f
+    cb[uidx(q + 1)] = gval
+    cb[uidx(q + 2)] = v
 
 
 @njit(cache=True)
@@ -369,26 +377,26 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
             if pending == 0:
                 status = 2
                 break
-            while head[cur & mask] == -1:
+            while head[uidx(cur & mask)] == -1:
                 cur += 1
-        e = head[cur & mask]
+        e = head[uidx(cur & mask)]
         if e != -1:  # the current bucket's live pooled entries go into the array, then sorted
             while e != -1 and n < cap:
                 q = POOL_WORDS * e
-                ge = pool[q + 1]
-                ve = pool[q + 2]
-                if ge == g[ve]:  # else stale (g only falls): dropped here, not sorted
+                ge = pool[uidx(q + 1)]
+                ve = pool[uidx(q + 2)]
+                if ge == g[uidx(ve)]:  # else stale (g only falls): dropped here, not sorted
                     j = CUR_WORDS * n
-                    cb[j] = pool[q]
-                    cb[j + 1] = ge
-                    cb[j + 2] = ve
+                    cb[uidx(j)] = pool[uidx(q)]
+                    cb[uidx(j + 1)] = ge
+                    cb[uidx(j + 2)] = ve
                     n += 1
                 pending -= 1
-                nxt = pool[q + 3]
-                pool[q + 3] = free_slot
+                nxt = pool[uidx(q + 3)]
+                pool[uidx(q + 3)] = free_slot
                 free_slot = e
                 e = nxt
-            head[cur & mask] = e
+            head[uidx(cur & mask)] = e
             if e != -1:  # gathered in part: grow, resume, gather the rest, then sort
                 status = 3
                 break
@@ -403,27 +411,27 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
             break
         n -= 1
         j = CUR_WORDS * n
-        gtop = cb[j + 1]
-        u = cb[j + 2]
-        if gtop > g[u]:
+        gtop = cb[uidx(j + 1)]
+        u = cb[uidx(j + 2)]
+        if gtop > g[uidx(u)]:
             continue
         expanded += 1
         done += 1
         if u == goal:
             status = 1
             break
-        gu = g[u]
+        gu = g[uidx(u)]
         uy = row_of(u, inv_wp)
         rx = u - uy * wp - gx
         ry = uy - gy
-        free_bits = ((g[u + 1] >= 0) | ((g[u - 1] >= 0) << 1)
-                     | ((g[u + wp] >= 0) << 2) | ((g[u - wp] >= 0) << 3))
+        free_bits = ((g[uidx(u + 1)] >= 0) | ((g[uidx(u - 1)] >= 0) << 1)
+                     | ((g[uidx(u + wp)] >= 0) << 2) | ((g[uidx(u - wp)] >= 0) << 3))
         for k in range(8):
-            v = u + off[k]
-            gv = g[v]
+            v = u + off[uidx(k)]
+            gv = g[uidx(v)]
             # a blocked cell has gv < 0, so one test below refuses it; a diagonal that would
             # cut a corner is made to look blocked (a select, not a second branch)
-            gv = gv if (free_bits & needs[k]) == needs[k] else BLOCKED
+            gv = gv if (free_bits & needs[uidx(k)]) == needs[uidx(k)] else BLOCKED
             step = unit if k < 4 else diag
             if height is not None:
                 step = np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
@@ -431,9 +439,9 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
             if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
                 continue
             computed += np.int64(gv == unreached)  # no branch: first reach or improvement
-            g[v] = ng
-            parent[v] = u
-            f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
+            g[uidx(v)] = ng
+            parent[uidx(v)] = u
+            f = ng + heuristic_units(rx + mdx[uidx(k)], ry + mdy[uidx(k)], octile, unit, diag)
             b = (f - f_base) >> shift
             if b == cur:
                 stack_insert(cb, n, f, ng, v)
@@ -441,16 +449,16 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
             else:
                 if free_slot != -1:
                     e = free_slot
-                    free_slot = pool[POOL_WORDS * e + 3]
+                    free_slot = pool[uidx(POOL_WORDS * e + 3)]
                 else:
                     e = top
                     top += 1
                 q = POOL_WORDS * e
-                pool[q] = f
-                pool[q + 1] = ng
-                pool[q + 2] = v
-                pool[q + 3] = head[b & mask]
-                head[b & mask] = e
+                pool[uidx(q)] = f
+                pool[uidx(q + 1)] = ng
+                pool[uidx(q + 2)] = v
+                pool[uidx(q + 3)] = head[uidx(b & mask)]
+                head[uidx(b & mask)] = e
                 pending += 1
     state[0] = n
     state[1] = expanded
