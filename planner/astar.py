@@ -438,7 +438,8 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
             ng = gu + step
             if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
                 continue
-            computed += np.int64(gv == unreached)  # no branch: first reach or improvement
+            if gv == unreached:
+                computed += 1
             g[uidx(v)] = ng
             parent[uidx(v)] = u
             f = ng + heuristic_units(rx + mdx[uidx(k)], ry + mdy[uidx(k)], octile, unit, diag)
