@@ -19,10 +19,17 @@ Speed (measured on the MovingAI maps, `rover-planner bench movingai`):
   array for the current bucket only, which keeps the exact (f, g) order: A* with a consistent
   heuristic pops f in non-decreasing order, so pushes land in the current or a later bucket,
   and under octile costs a push into the current bucket always goes on top (see
-  `search_kernel`). Stale entries are skipped when popped (lazy deletion).
+  `search_kernel`). Lazy deletion: an entry whose cell improved after its push is dropped
+  when its bucket is gathered, before the sort (on random512 half the gathered entries are
+  such). Each entry is one contiguous int64 record, not a slot in four parallel arrays.
 * One array per cell, g itself (negative = blocked; no closed set: with a consistent heuristic
   an expanded cell's g is final, so no move relaxes it), with a blocked border, so the inner
-  loop has no bounds checks; the four orthogonal neighbours' free bits decide the diagonals.
+  loop has no bounds checks; a diagonal that would cut a corner is made to look blocked (the
+  four orthogonal neighbours' g decide), so each move costs one branch.
+* Compiled-code details that measured: array indices passed unsigned (`uidx`: numba then
+  emits no negative-index wraparound, 20 % of the time per query), the expanded cell's row by
+  a float reciprocal (`row_of`, no integer division), and plain A* passing height=None so
+  numba compiles the kernel without the contour cost.
 * The kernel is resumable: it runs a bounded number of expansions and returns, so
   `should_stop` is polled between chunks without calling Python from compiled code.
 
@@ -339,7 +346,7 @@ def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
     Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
     heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
     `head` of linked lists (the pool: `POOL_WORDS` int64 per entry, (f, g, cell, next), one
-    record per entry so a push or a gather touches one cache line; freed slots reused), O(1)
+    contiguous record per entry, not four parallel arrays; freed slots reused), O(1)
     per push; only the current bucket lives in `cb` (`CUR_WORDS` per entry, (f, g, cell)),
     sorted best-last (`shell_sort` when the bucket becomes current, then `stack_insert`),
     popped from its end. With the octile heuristic and unit costs a move raises f by 0 or by
@@ -532,7 +539,8 @@ def cost_units(n_cells: int, max_factor: float = 1.0) -> tuple[int, int]:
     return unit, int(math.ceil(SQRT2 * unit))
 
 
-#: buckets of the open list per cell of f (a power of two; 1/64 cell measured best of 1/8..1/512)
+#: buckets of the open list per cell of f (a power of two; 1/64 cell measured best of 1/8..1/512;
+#: re-measured with stale entries dropped at the gather: 1/16 slower, 1/256 and 1/1024 equal)
 BUCKETS_PER_CELL = 64
 #: the ring's length cap (huge contour weights widen the buckets instead of lengthening it)
 MAX_BUCKETS = 1 << 16
