@@ -19,10 +19,17 @@ Speed (measured on the MovingAI maps, `rover-planner bench movingai`):
   array for the current bucket only, which keeps the exact (f, g) order: A* with a consistent
   heuristic pops f in non-decreasing order, so pushes land in the current or a later bucket,
   and under octile costs a push into the current bucket always goes on top (see
-  `search_kernel`). Stale entries are skipped when popped (lazy deletion).
+  `search_kernel`). Lazy deletion: an entry whose cell improved after its push is dropped
+  when its bucket is gathered, before the sort (on random512 half the gathered entries are
+  such). Each entry is one contiguous int64 record, not a slot in four parallel arrays.
 * One array per cell, g itself (negative = blocked; no closed set: with a consistent heuristic
   an expanded cell's g is final, so no move relaxes it), with a blocked border, so the inner
-  loop has no bounds checks; the four orthogonal neighbours' free bits decide the diagonals.
+  loop has no bounds checks; a diagonal that would cut a corner is made to look blocked (the
+  four orthogonal neighbours' g decide), so each move costs one branch.
+* Compiled-code details that measured: array indices passed unsigned (`uidx`: numba then
+  emits no negative-index wraparound, 20 % of the time per query), the expanded cell's row by
+  a float reciprocal (`row_of`, no integer division), and plain A* passing height=None so
+  numba compiles the kernel without the contour cost.
 * The kernel is resumable: it runs a bounded number of expansions and returns, so
   `should_stop` is polled between chunks without calling Python from compiled code.
 
@@ -243,6 +250,17 @@ def heuristic_units(dx, dy, octile, unit, diag):
     return np.int64(math.floor(unit * math.sqrt(dx * dx + dy * dy)))
 
 
+@njit(cache=True, inline="always")
+def row_of(v, inv_w):
+    """v // w for a flat index 0 <= v < 2^51 of a grid of width w, given inv_w = 1.0 / w.
+
+    No integer division (tens of cycles in the search's inner loop): (v + 0.5) / w lies at
+    least 0.5 / w from an integer, and the float product errs by under (v + 0.5) * 2^-52 / w,
+    less than that distance, so truncating it gives the exact quotient.
+    """
+    return np.int64((v + 0.5) * inv_w)
+
+
 #: g of a blocked cell in `search_kernel` (any negative value: free cells have g >= 0)
 BLOCKED = -1
 
@@ -251,45 +269,67 @@ BLOCKED = -1
 _MOVE_NEEDS = (1, 2, 4, 8, 5, 9, 6, 10)
 
 
-@njit(cache=True)
-def shell_sort(hf, hg, hv, n):
-    """Sort hf/hg/hv[:n] best-last (smallest f, then larger g, at n - 1); Shell sort with
-    Ciura's gaps: in place, no allocation, fast on the few dozen entries of a bucket."""
-    for gap in (701, 301, 132, 57, 23, 10, 4, 1):
-        for i in range(gap, n):
-            f = hf[i]
-            gval = hg[i]
-            v = hv[i]
-            j = i
-            while j >= gap and _before(hf[j - gap], hg[j - gap], f, gval):
-                hf[j] = hf[j - gap]
-                hg[j] = hg[j - gap]
-                hv[j] = hv[j - gap]
-                j -= gap
-            hf[j] = f
-            hg[j] = gval
-            hv[j] = v
+#: words per entry of the current bucket's array (f, g, cell) and of the pool (f, g, cell, next)
+CUR_WORDS = 3
+POOL_WORDS = 4
 
 
 @njit(cache=True, inline="always")
-def stack_insert(hf, hg, hv, n, f, gval, v):
-    """Insert (f, g, v) into hf/hg/hv[:n], kept sorted best-last (smallest f, then larger g,
-    at index n - 1); walks down from the top, so an entry at least as good as the top costs
-    O(1). The caller grows the arrays."""
-    j = n
-    while j > 0 and _before(hf[j - 1], hg[j - 1], f, gval):
-        hf[j] = hf[j - 1]
-        hg[j] = hg[j - 1]
-        hv[j] = hv[j - 1]
-        j -= 1
-    hf[j] = f
-    hg[j] = gval
-    hv[j] = v
+def uidx(i):
+    """A non-negative array index as uint64: numba compiles no negative-index wraparound for
+    an unsigned index (an add and a select on every access otherwise, with the array's length
+    kept live). Every index in the kernel below is >= 0 by construction (a padded grid)."""
+    return np.uint64(i)
 
 
 @njit(cache=True)
-def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift, f_base,
-                  g, parent, hf, hg, hv, pf, pg, pv, pnext, head, state, budget):
+def shell_sort(cb, n):
+    """Sort the first n (f, g, cell) records of `cb` best-last (smallest f, then larger g, at
+    record n - 1); Shell sort with Ciura's gaps: in place, no allocation, fast on the few
+    dozen entries of a bucket."""
+    for gap in (701, 301, 132, 57, 23, 10, 4, 1):
+        for i in range(gap, n):
+            q = 3 * i
+            f = cb[uidx(q)]
+            gval = cb[uidx(q + 1)]
+            v = cb[uidx(q + 2)]
+            j = i
+            while j >= gap:
+                p = 3 * (j - gap)
+                if not _before(cb[uidx(p)], cb[uidx(p + 1)], f, gval):
+                    break
+                q = 3 * j
+                cb[uidx(q)] = cb[uidx(p)]
+                cb[uidx(q + 1)] = cb[uidx(p + 1)]
+                cb[uidx(q + 2)] = cb[uidx(p + 2)]
+                j -= gap
+            q = 3 * j
+            cb[uidx(q)] = f
+            cb[uidx(q + 1)] = gval
+            cb[uidx(q + 2)] = v
+
+
+@njit(cache=True, inline="always")
+def stack_insert(cb, n, f, gval, v):
+    """Insert (f, g, v) into the first n records of `cb`, kept sorted best-last (smallest f,
+    then larger g, at record n - 1); walks down from the top, so an entry at least as good as
+    the top costs O(1). The caller grows the array."""
+    j = n
+    while j > 0 and _before(cb[uidx(3 * j - 3)], cb[uidx(3 * j - 2)], f, gval):
+        q = 3 * j
+        cb[uidx(q)] = cb[uidx(q - 3)]
+        cb[uidx(q + 1)] = cb[uidx(q - 2)]
+        cb[uidx(q + 2)] = cb[uidx(q - 1)]
+        j -= 1
+    q = 3 * j
+    cb[uidx(q)] = f
+    cb[uidx(q + 1)] = gval
+    cb[uidx(q + 2)] = v
+
+
+@njit(cache=True)
+def search_kernel(wp, goal, octile, height, weight, unit, diag, shift, f_base,
+                  g, parent, cb, pool, head, state, budget):
     """Run up to `budget` A* expansions on integer costs (int64, one cell = `unit` units).
 
     `g` (padded, flat) is the one array per cell: `BLOCKED` (< 0) for an obstacle or the
@@ -298,19 +338,23 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
     move improves it (the relaxation test `ng < g[v]` skips it, and skips blocked cells), and
     each cell is expanded once (only its entry with the final g is not stale). Moves cost
     `unit` (orthogonal) and `diag` (= ceil(sqrt 2 * unit));
-    when `weighted`, a move u->v costs round(step * (1 + weight * (height[u] + height[v]) / 20)),
-    never less than step, so the heuristic stays consistent.
+    when `height` is not None (the padded contour heights), a move u->v costs
+    round(step * (1 + weight * (height[u] + height[v]) / 20)), never less than step, so the
+    heuristic stays consistent; plain A* passes None, and numba compiles that specialisation
+    without the contour code (measured 6 % faster than a flag tested per move).
 
     Open list, exact order (f, then the larger g): f is non-decreasing over the pops (the
     heuristic is consistent), so entries are bucketed by (f - f_base) >> shift in a ring
-    `head` of linked lists (pool pf/pg/pv/pnext, freed slots reused), O(1) per push; only
-    the current bucket lives in hf/hg/hv, an array sorted best-last (`shell_sort` when the
-    bucket becomes current, then `stack_insert`), popped from its end. With the octile
-    heuristic and unit costs a move raises f by 0 or by at least 2 - sqrt 2 cells (> a
-    bucket), so every push into the current bucket has the popped f and lands on top at once
-    (measured: no shifts); a binary heap there cost 1.5-2x more on the 512x512 maps. Equal f is exact
-    equality with integer costs, so the tie toward the deeper node acts on every plateau.
-    Lazy deletion: a popped entry whose g is stale is skipped.
+    `head` of linked lists (the pool: `POOL_WORDS` int64 per entry, (f, g, cell, next), one
+    contiguous record per entry, not four parallel arrays; freed slots reused), O(1)
+    per push; only the current bucket lives in `cb` (`CUR_WORDS` per entry, (f, g, cell)),
+    sorted best-last (`shell_sort` when the bucket becomes current, then `stack_insert`),
+    popped from its end. With the octile heuristic and unit costs a move raises f by 0 or by
+    at least 2 - sqrt 2 cells (> a bucket), so every push into the current bucket has the
+    popped f and lands on top at once (measured: no shifts); a binary heap there cost 1.5-2x
+    more on the 512x512 maps. Equal f is exact equality with integer costs, so the tie toward
+    the deeper node acts on every plateau. Lazy deletion: an entry whose g is stale (its cell
+    improved since) is dropped when its bucket is gathered, or skipped when popped.
 
     `state` = [current bucket size, expanded, computed, current bucket, pool entries pending,
     pool top, free-slot list head]. Returns 0 (budget used), 1 (goal closed), 2 (open list
@@ -321,6 +365,7 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
     needs = np.array(_MOVE_NEEDS, dtype=np.int64)
     gx = goal % wp
     gy = goal // wp
+    inv_wp = 1.0 / wp
     unreached = np.iinfo(np.int64).max
     mask = head.shape[0] - 1
     n = state[0]
@@ -330,8 +375,8 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
     pending = state[4]
     top = state[5]
     free_slot = state[6]
-    cap = hv.shape[0]
-    pool_cap = pv.shape[0]
+    cap = cb.shape[0] // CUR_WORDS
+    pool_cap = pool.shape[0] // POOL_WORDS
     done = 0
     status = 0
     while True:
@@ -339,25 +384,32 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             if pending == 0:
                 status = 2
                 break
-            while head[cur & mask] == -1:
+            while head[uidx(cur & mask)] == -1:
                 cur += 1
-        e = head[cur & mask]
-        if e != -1:  # the current bucket's pooled entries go into the array, then sorted
+        e = head[uidx(cur & mask)]
+        if e != -1:  # the current bucket's live pooled entries go into the array, then sorted
             while e != -1 and n < cap:
-                hf[n] = pf[e]
-                hg[n] = pg[e]
-                hv[n] = pv[e]
-                n += 1
+                q = POOL_WORDS * e
+                ge = pool[uidx(q + 1)]
+                ve = pool[uidx(q + 2)]
+                if ge == g[uidx(ve)]:  # else stale (g only falls): dropped here, not sorted
+                    j = CUR_WORDS * n
+                    cb[uidx(j)] = pool[uidx(q)]
+                    cb[uidx(j + 1)] = ge
+                    cb[uidx(j + 2)] = ve
+                    n += 1
                 pending -= 1
-                nxt = pnext[e]
-                pnext[e] = free_slot
+                nxt = pool[uidx(q + 3)]
+                pool[uidx(q + 3)] = free_slot
                 free_slot = e
                 e = nxt
-            head[cur & mask] = e
+            head[uidx(cur & mask)] = e
             if e != -1:  # gathered in part: grow, resume, gather the rest, then sort
                 status = 3
                 break
-            shell_sort(hf, hg, hv, n)
+            if n == 0:  # every entry of the bucket was stale
+                continue
+            shell_sort(cb, n)
         if done >= budget:
             status = 0
             break
@@ -365,52 +417,56 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
             status = 3
             break
         n -= 1
-        gtop = hg[n]
-        u = hv[n]
-        if gtop > g[u]:
+        j = CUR_WORDS * n
+        gtop = cb[uidx(j + 1)]
+        u = cb[uidx(j + 2)]
+        if gtop > g[uidx(u)]:
             continue
         expanded += 1
         done += 1
         if u == goal:
             status = 1
             break
-        gu = g[u]
-        rx = u % wp - gx
-        ry = u // wp - gy
-        free_bits = ((g[u + 1] >= 0) | ((g[u - 1] >= 0) << 1)
-                     | ((g[u + wp] >= 0) << 2) | ((g[u - wp] >= 0) << 3))
+        gu = g[uidx(u)]
+        uy = row_of(u, inv_wp)
+        rx = u - uy * wp - gx
+        ry = uy - gy
+        free_bits = ((g[uidx(u + 1)] >= 0) | ((g[uidx(u - 1)] >= 0) << 1)
+                     | ((g[uidx(u + wp)] >= 0) << 2) | ((g[uidx(u - wp)] >= 0) << 3))
         for k in range(8):
-            if (free_bits & needs[k]) != needs[k]:
-                continue
-            v = u + off[k]
+            v = u + off[uidx(k)]
+            gv = g[uidx(v)]
+            # a blocked cell has gv < 0, so one test below refuses it; a diagonal that would
+            # cut a corner is made to look blocked (a select, not a second branch)
+            gv = gv if (free_bits & needs[uidx(k)]) == needs[uidx(k)] else BLOCKED
             step = unit if k < 4 else diag
-            if weighted:
+            if height is not None:
                 step = np.int64(step * (1.0 + weight * (height[u] + height[v]) * 0.05) + 0.5)
             ng = gu + step
-            gv = g[v]
-            if ng >= gv:  # blocked (gv < 0), expanded, or no better
+            if ng >= gv:  # blocked (gv < 0), corner cut, expanded, or no better
                 continue
             if gv == unreached:
                 computed += 1
-            g[v] = ng
-            parent[v] = u
-            f = ng + heuristic_units(rx + mdx[k], ry + mdy[k], octile, unit, diag)
+            g[uidx(v)] = ng
+            parent[uidx(v)] = u
+            f = ng + heuristic_units(rx + mdx[uidx(k)], ry + mdy[uidx(k)], octile, unit, diag)
             b = (f - f_base) >> shift
             if b == cur:
-                stack_insert(hf, hg, hv, n, f, ng, v)
+                stack_insert(cb, n, f, ng, v)
                 n += 1
             else:
                 if free_slot != -1:
                     e = free_slot
-                    free_slot = pnext[e]
+                    free_slot = pool[uidx(POOL_WORDS * e + 3)]
                 else:
                     e = top
                     top += 1
-                pf[e] = f
-                pg[e] = ng
-                pv[e] = v
-                pnext[e] = head[b & mask]
-                head[b & mask] = e
+                q = POOL_WORDS * e
+                pool[uidx(q)] = f
+                pool[uidx(q + 1)] = ng
+                pool[uidx(q + 2)] = v
+                pool[uidx(q + 3)] = head[uidx(b & mask)]
+                head[uidx(b & mask)] = e
                 pending += 1
     state[0] = n
     state[1] = expanded
@@ -423,12 +479,22 @@ def search_kernel(wp, goal, octile, weighted, height, weight, unit, diag, shift,
 
 
 @njit(cache=True)
-def initial_g(free):
-    """The kernel's g array of a padded flat free mask: unreached (int64 max) or `BLOCKED`."""
-    g = np.empty(free.size, dtype=np.int64)
+def initial_g(occupied):
+    """The kernel's g array of an occupancy grid (2-D bool, True = blocked): flat, padded with
+    a one-cell blocked border (the layout of `padded_free`), unreached (int64 max) on free
+    cells, `BLOCKED` elsewhere. One pass, straight from the grid (no padded mask first)."""
+    h, w = occupied.shape
+    wp = w + 2
+    g = np.empty((h + 2) * wp, dtype=np.int64)
     unreached = np.iinfo(np.int64).max
-    for i in range(free.size):
-        g[i] = unreached if free[i] else BLOCKED
+    g[:wp] = BLOCKED
+    g[(h + 1) * wp:] = BLOCKED
+    for r in range(h):
+        base = (r + 1) * wp
+        g[base] = BLOCKED
+        g[base + wp - 1] = BLOCKED
+        for c in range(w):
+            g[base + 1 + c] = BLOCKED if occupied[r, c] else unreached
     return g
 
 
@@ -473,7 +539,8 @@ def cost_units(n_cells: int, max_factor: float = 1.0) -> tuple[int, int]:
     return unit, int(math.ceil(SQRT2 * unit))
 
 
-#: buckets of the open list per cell of f (a power of two; 1/64 cell measured best of 1/8..1/512)
+#: buckets of the open list per cell of f (a power of two; 1/64 cell measured best of 1/8..1/512;
+#: re-measured with stale entries dropped at the gather: 1/16 slower, 1/256 and 1/1024 equal)
 BUCKETS_PER_CELL = 64
 #: the ring's length cap (huge contour weights widen the buckets instead of lengthening it)
 MAX_BUCKETS = 1 << 16
@@ -483,38 +550,32 @@ class SearchState:
     """Arrays of one resumable search on a padded grid (plain Python holder).
 
     `g` per padded cell in integer cost units (`BLOCKED` for obstacles and the border, the
-    int64 maximum for a free cell not reached yet); the sorted array
-    `hf` / `hg` / `hv` holds (f, g, cell) of the current bucket, the pool `pf` / `pg` / `pv` /
-    `pnext` the entries of later buckets, chained from `head` (a ring of `n_buckets`).
+    int64 maximum for a free cell not reached yet); `cb` holds the (f, g, cell) records of the
+    current bucket, `pool` the (f, g, cell, next) records of later buckets, chained from
+    `head` (a ring of `n_buckets`).
     """
 
-    def __init__(self, free: np.ndarray, start: int, f_start: int, n_buckets: int):
-        n_cells = free.size
-        self.g = initial_g(free)
+    def __init__(self, occupied: np.ndarray, start: int, f_start: int, n_buckets: int):
+        self.g = initial_g(occupied)
+        n_cells = self.g.size
         self.parent = np.empty(n_cells, dtype=np.int32)
         cap = max(256, n_cells // 32)
-        self.hf = np.empty(cap, dtype=np.int64)
-        self.hg = np.empty(cap, dtype=np.int64)
-        self.hv = np.empty(cap, dtype=np.int32)
-        self.pf = np.empty(cap, dtype=np.int64)
-        self.pg = np.empty(cap, dtype=np.int64)
-        self.pv = np.empty(cap, dtype=np.int32)
-        self.pnext = np.empty(cap, dtype=np.int32)
-        self.head = np.full(n_buckets, -1, dtype=np.int32)
+        self.cb = np.empty(CUR_WORDS * cap, dtype=np.int64)
+        self.pool = np.empty(POOL_WORDS * cap, dtype=np.int64)
+        self.head = np.full(n_buckets, -1, dtype=np.int64)
         self.state = np.array([1, 0, 1, 0, 0, 0, -1], dtype=np.int64)
         self.g[start] = 0
         self.parent[start] = start
-        self.hf[0], self.hg[0], self.hv[0] = f_start, 0, start
+        self.cb[0], self.cb[1], self.cb[2] = f_start, 0, start
 
     def grow(self) -> None:
         """Double the capacity of the current bucket's array and of the pool, keeping entries."""
         n, top = int(self.state[0]), int(self.state[5])
-        for names, used in ((("hf", "hg", "hv"), n), (("pf", "pg", "pv", "pnext"), top)):
-            for name in names:
-                old = getattr(self, name)
-                new = np.empty(2 * len(old) + 16, dtype=old.dtype)
-                new[:used] = old[:used]
-                setattr(self, name, new)
+        for name, words, used in (("cb", CUR_WORDS, n), ("pool", POOL_WORDS, top)):
+            old = getattr(self, name)
+            new = np.empty(words * (2 * (len(old) // words) + 16), dtype=old.dtype)
+            new[:words * used] = old[:words * used]
+            setattr(self, name, new)
 
 
 def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_expansions,
@@ -523,14 +584,15 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
 
     `info["cost"]` is the path's cost in cells (the weighted cost when `height` is given).
     """
-    free, wp = padded_free(grid.occupied)
+    wp = grid.width + 2
+    n_cells = (grid.height + 2) * wp  # of the padded grid (`padded_free`'s layout)
     s = padded_index(start[0], start[1], wp)
     t = padded_index(goal[0], goal[1], wp)
     octile = heuristic == "octile"
     weighted = height is not None
-    h_flat = padded_values(height) if weighted else np.zeros(1)
+    h_flat = padded_values(height) if weighted else None
     max_factor = 1.0 + float(weight) * float(h_flat.max()) * 0.1 if weighted else 1.0
-    unit, diag = cost_units(free.size, max_factor)
+    unit, diag = cost_units(n_cells, max_factor)
     tx, ty = t % wp, t // wp
     f_start = int(heuristic_units(s % wp - tx, s // wp - ty, octile, unit, diag))
     # bucket width 1 / BUCKETS_PER_CELL cell (wider if the ring would pass MAX_BUCKETS); one
@@ -541,15 +603,14 @@ def run_astar(grid: GridMap, start, goal, *, heuristic: str, should_stop, max_ex
     while (max_jump >> shift) + 2 > MAX_BUCKETS:
         shift += 1
     n_buckets = 1 << int((max_jump >> shift) + 2).bit_length()
-    st = SearchState(free, s, f_start, n_buckets)
+    st = SearchState(grid.occupied, s, f_start, n_buckets)
     remaining = int(max_expansions) if max_expansions is not None else np.iinfo(np.int64).max
     while True:
         chunk = remaining if should_stop is None else min(remaining, STOP_POLL_EXPANSIONS)
         before = int(st.state[1])
-        status = search_kernel(wp, t, octile, weighted, h_flat, float(weight),
-                               unit, diag, shift, f_start, st.g, st.parent,
-                               st.hf, st.hg, st.hv, st.pf, st.pg, st.pv, st.pnext, st.head,
-                               st.state, chunk)
+        status = search_kernel(wp, t, octile, h_flat, float(weight),
+                               unit, diag, shift, f_start, st.g, st.parent, st.cb, st.pool,
+                               st.head, st.state, chunk)
         expanded, computed = int(st.state[1]), int(st.state[2])
         if status == 1:
             path = trace_path(st.parent, wp, s, t)
