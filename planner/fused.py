@@ -685,7 +685,7 @@ def warm_up(params: FusedParams = FusedParams()) -> None:
     `params` may call, so that none is first compiled inside a replanning loop (a cold kernel
     costs one cycle 0.1-5 s; loading a cached one ~10 ms). Runs a synthetic 120 x 120-cell
     scene (a wall, movers on and near the route, a grid that changes and blocks the path),
-    then the detour's last check, which only a twice-failed APF reaches."""
+    then the detour's search and last check, which only a failed APF reaches."""
     n = 120
     occ = np.zeros((n, n), dtype=bool)
     occ[40:80, 60:64] = True
@@ -702,5 +702,8 @@ def warm_up(params: FusedParams = FusedParams()) -> None:
             occ2[20:100, 90:94] = True
             occ2[55:65, 90:94] = False
             planner.set_grid(GridMap(occ2))
+    # what only a failed APF reaches: the detour's plain A* (compiled apart from the global
+    # search's contour-cost variant) and its last clearance check
+    _search(occ, (10, 10), (n - 10, n - 10), "astar", params.contour_influence_cells)
     _clear_enough(np.array([[10.0, 10.0], [30.0, 12.0]]), planner.grid,
                   obstacle_array([(20.0, 14.0, 3.0)]), params.robot_radius_cells)
