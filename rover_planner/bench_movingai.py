@@ -156,7 +156,7 @@ def render(rows: list[dict], console) -> None:
                 [(r["map"], r["algorithm"], r["queries"], fmt_s(r["median_s"]),
                   fmt_s(r["p95_s"]), f"{r['ratio_to_peer']:.2f}",
                   f"{r['optimal_length_count']}/{r['queries']}"
-                  + (f" (+{100 * r['median_length_excess']:.1f}% median)"
+                  + (f" ({100 * r['median_length_excess']:+.1f}% median)"
                      if "median_length_excess" in r else ""))
                  for r in body], console)
 
