@@ -148,3 +148,20 @@ def deviation_m(new_route_m, old_route_m, horizon_m: float) -> float:
         return math.inf
     samples = densify(new, 0.1)
     return float(distances_to_polyline(samples, old_route_m).max())
+
+
+def next_waypoint_ahead(rover_xy, wps, min_ahead_m: float = 0.0) -> int:
+    """Index into `wps` ((N, 2) ENU m) of the waypoint the rover at `rover_xy` should drive to
+    next: the end of the leg nearest to it (a rover nearest the approach to `wps[0]` gets 0),
+    moved on past waypoints closer than `min_ahead_m`. After a slow upload the rover has gone
+    on along the old mission, and item 1 may lie behind it."""
+    p = np.asarray(wps, dtype=float).reshape(-1, 2)
+    r = np.asarray(rover_xy, dtype=float)
+    if len(p) <= 1:
+        return 0
+    d = [float(point_segment_distances(r, a, b)[0]) for a, b in zip(p[:-1], p[1:])]
+    d0 = float(np.hypot(*(r - p[0])))
+    k = 0 if d0 <= min(d) else int(np.argmin(d)) + 1
+    while k < len(p) - 1 and float(np.hypot(*(r - p[k]))) < min_ahead_m:
+        k += 1
+    return k

@@ -80,3 +80,16 @@ def test_deviation_measures_material_change():
     far_change = np.array([[0, 0], [8, 0], [9, 2.0]], float)
     assert routing.deviation_m(far_change, old, 5.0) < 1e-9   # beyond the horizon: no change
     assert math.isinf(routing.deviation_m(np.zeros((0, 2)), old, 5.0))
+
+
+def test_next_waypoint_ahead_follows_a_rover_that_drove_on():
+    from companion.routing import next_waypoint_ahead
+
+    wps = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [3.0, 2.0]])
+    assert next_waypoint_ahead((0.0, 0.0), wps) == 0        # where it was planned: item 1
+    assert next_waypoint_ahead((1.5, 0.1), wps) == 1        # on the second leg: its end
+    assert next_waypoint_ahead((2.9, 0.6), wps) == 3        # past the corner
+    assert next_waypoint_ahead((3.2, 2.5), wps) == 4        # beyond the end: the last one
+    # a waypoint closer than min_ahead_m is skipped (it would be "reached" at once)
+    assert next_waypoint_ahead((1.9, 0.05), wps, min_ahead_m=0.4) == 2
+    assert next_waypoint_ahead((5.0, 5.0), wps[:1]) == 0
