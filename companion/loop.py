@@ -800,6 +800,9 @@ class Companion:
         self.uploaded_to_goal = to_goal
         self._last_upload_s = self.link.clock.now_s()
         self._need_upload = None
+        self._publish_path(wps)
+        self._event("mission_uploaded", items=len(items), reason=reason,
+                    crc32=f"{mission_crc32(items):08x}")
         # the rover drove on during the upload (seconds on a lossy link): go on from the next
         # waypoint ahead of where it is now, and only if the way there is clear
         pose = self.telemetry.pose()
@@ -809,9 +812,8 @@ class Companion:
                                             self.cfg.mission.first_wp_min_m)
             ahead = np.vstack([[pose.x_m, pose.y_m], self.uploaded_m[k:]])
             if not self.world.route_is_clear(ahead, skip_m=self.world.res * 2):
-                log.info("the rover moved on during the upload (%.0f ms) and the way to item "
-                         "%d is blocked: HOLD, plan again", 1000 * (time.perf_counter() - t0),
-                         k + 1)
+                log.info("the way from the rover to item %d is blocked now (the upload took "
+                         "%.0f ms): HOLD, plan again", k + 1, 1000 * (time.perf_counter() - t0))
                 self.hold("mission overtaken")
                 self._need_upload = "mission overtaken"
                 self.planner = None
@@ -821,9 +823,6 @@ class Companion:
         except (MissionError, CommandFailed) as exc:
             log.warning("set current item: %s", exc)
         self.telemetry.mission_current = k + 1
-        self._publish_path(wps)
-        self._event("mission_uploaded", items=len(items), reason=reason,
-                    crc32=f"{mission_crc32(items):08x}")
         self._resume()
         self._ensure_moving()
 
