@@ -414,7 +414,9 @@ class Companion:
         self._hold_sent = self.control.try_set_mode(HOLD)
         self.control.say(f"rover-planner HOLD: {reason}")
         self._event("hold", reason=reason)
-        self._need_upload = "resume after hold"
+        # a pending upload keeps its reason (after a reboot the telemetry gap holds the rover
+        # before the re-sync mission goes up: it is still the re-sync's)
+        self._need_upload = self._need_upload or "resume after hold"
 
     def _resume(self) -> None:
         if self.holding_reason is not None:

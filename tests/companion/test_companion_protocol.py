@@ -226,3 +226,24 @@ def test_blind_rover_holds_within_1_5_s_and_resumes(autopilot):
         th.join(timeout=20)
         link.close()
     assert result.get("rc") == 0
+
+
+def test_a_hold_keeps_the_reason_of_a_pending_upload(autopilot):
+    """After a reboot the re-sync mission is pending when the telemetry gap holds the rover;
+    the upload that follows is still the re-sync's, and a hold with nothing pending asks for
+    one to resume."""
+    from companion.config import Config
+    from companion.loop import Companion, GoalSpec
+
+    link = connect(autopilot)
+    try:
+        comp = Companion(Config(), link, GoalSpec(x_m=6.0, y_m=2.0))
+        comp._need_upload = "autopilot re-sync"
+        comp.hold("telemetry stale")
+        assert comp.holding_reason == "telemetry stale"
+        assert comp._need_upload == "autopilot re-sync"
+        comp._need_upload = None
+        comp.hold("range sensor stale")
+        assert comp._need_upload == "resume after hold"
+    finally:
+        link.close()
