@@ -124,6 +124,7 @@ class LoopConfig:
     mover_stop_m: float = 0.25
     mover_clear_s: float = 0.5        # ... and resume once none has for this long
     auto_arm: bool = False
+    release_compiler_pages: bool = True  # after the warm-up, unmap LLVM's code (companion.memory)
 
 
 @dataclass(frozen=True)

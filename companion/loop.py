@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega
 
-from companion import routing
+from companion import memory, routing
 from companion.config import Config
 from companion.control import AUTO, HOLD, Control
 from companion.geodesy import Home, enu_to_geodetic, geodetic_to_enu
@@ -130,7 +130,8 @@ def warm_up_planner(cfg: Config) -> float:
 
 
 def warm_up_in_background(cfg: Config) -> threading.Event:
-    """Run `warm_up_planner` in a daemon thread; the event is set when it has finished (also
+    """Run `warm_up_planner` in a daemon thread, then (`loop.release_compiler_pages`) hand
+    LLVM's code pages back (`companion.memory`); the event is set when it has finished (also
     if it failed: the failure is logged and the planner's own errors come later). The link
     meanwhile connects and heartbeats, and `Companion.cycle` holds ("planner loading")."""
     ready = threading.Event()
@@ -138,6 +139,9 @@ def warm_up_in_background(cfg: Config) -> threading.Event:
     def work() -> None:
         try:
             log.info("planner kernels loaded in %.1f s", warm_up_planner(cfg))
+            if cfg.loop.release_compiler_pages:
+                log.info("compiler code pages released: %.0f MB",
+                         memory.release_code_pages())
         except Exception:
             log.exception("planner warm-up failed")
         finally:

@@ -4,7 +4,7 @@ A kernel first met inside the replanning loop is loaded (or, on a cold numba cac
 compiled) in the middle of a cycle, while the rover follows an old mission. In a fresh
 process (numba's dispatchers start empty) the warm-up runs, then the companion's planner
 drives bundled worlds with movers crossing and grids that change; no dispatcher of `planner`
-may gain a signature after the warm-up.
+may gain a signature after the warm-up, nor run LLVM again once its code pages were released.
 """
 
 from __future__ import annotations
@@ -37,6 +37,9 @@ SCRIPT = textwrap.dedent(r"""
     cfg = Config()
     warm_up_planner(cfg)
     before = signatures()
+    from companion.memory import release_code_pages, resident_mb
+    llvm_loaded_mb = resident_mb()
+    llvm_released_mb = release_code_pages()
     cycles = 0
     kinds = set()
     for path in sys.argv[1:]:
@@ -77,6 +80,8 @@ SCRIPT = textwrap.dedent(r"""
                 pose, ahead = pts[min(8, len(pts) - 1)], pts[min(30, len(pts) - 1)]
     after = signatures()
     print(json.dumps({"cycles": cycles, "kinds": sorted(map(str, kinds)),
+                      "llvm_loaded_mb": llvm_loaded_mb, "llvm_released_mb": llvm_released_mb,
+                      "llvm_after_mb": resident_mb(),
                       "new": {k: after[k] - before.get(k, 0) for k in after
                               if after[k] != before.get(k, 0)}}))
 """)
@@ -94,3 +99,8 @@ def test_no_kernel_is_first_loaded_inside_the_loop():
     kinds = " ".join(report["kinds"])
     assert "reused" in kinds and "blocked" in kinds and "True" in kinds
     assert report["new"] == {}, f"kernels first loaded after the warm-up: {report['new']}"
+    # LLVM's code, resident after the loading, was handed back and the drives never ran it
+    # again (companion.memory; where the kernel cannot, nothing was released)
+    if sys.platform.startswith("linux") and report["llvm_released_mb"] > 0:
+        assert report["llvm_loaded_mb"] > 20.0
+        assert report["llvm_after_mb"] < 0.2 * report["llvm_loaded_mb"], report
