@@ -181,6 +181,7 @@ class Companion:
         self._hold_sent = False
         self._no_route_since: float | None = None
         lc, wc = cfg.loop, cfg.world
+        self._top_speed_mps = 0.0   # fastest ground speed seen (mover guard's resume check)
         self.guard = MoverGuard(lc.mover_horizon_s, lc.mover_stop_m, lc.mover_clear_s,
                                 wc.rover_radius_m, wc.mover_min_hits, wc.mover_min_speed_mps)
         self._seeing_since: float | None = None
@@ -542,7 +543,10 @@ class Companion:
         True while holding for it."""
         w = self.world
         holding = self.holding_reason == "mover closing in"
-        hold, threat = self.guard.check(w.tracks, w.movers(), pose, now, holding)
+        speed = math.hypot(pose.vx_mps, pose.vy_mps)
+        self._top_speed_mps = max(self._top_speed_mps, speed if math.isfinite(speed) else 0.0)
+        hold, threat = self.guard.check(w.tracks, w.movers(), pose, now, holding,
+                                        self._resume_velocity(pose))
         if threat is not None:
             t = threat.track
             log.info("mover at (%.1f, %.1f) moving (%.2f, %.2f) m/s comes within %.2f m in "
@@ -550,6 +554,20 @@ class Companion:
         if hold:
             self.hold("mover closing in")
         return hold
+
+    def _resume_velocity(self, pose) -> tuple[float, float] | None:
+        """ENU velocity (m/s) the rover would drive at from `pose` if let go now: towards the
+        mission's current waypoint at the fastest ground speed seen so far (None before it
+        has driven or without a mission)."""
+        cur = self.telemetry.mission_current
+        if self.uploaded_m is None or cur is None or self._top_speed_mps < 0.1:
+            return None
+        k = min(max(cur - 1, 0), len(self.uploaded_m) - 1)
+        dx, dy = self.uploaded_m[k][0] - pose.x_m, self.uploaded_m[k][1] - pose.y_m
+        d = math.hypot(dx, dy)
+        if d < 1e-6:
+            return None
+        return self._top_speed_mps * dx / d, self._top_speed_mps * dy / d
 
     def _planning_inputs(self, without_movers: bool | None = None):
         world = self.world

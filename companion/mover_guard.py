@@ -58,11 +58,15 @@ class MoverGuard:
         self.clear_since_s: float | None = None
         self.ignored: dict[int, tuple[float, float]] = {}   # id(track) -> where it was ignored
 
-    def check(self, tracks, movers, pose, now_s: float, holding: bool) -> tuple[bool, Threat | None]:
+    def check(self, tracks, movers, pose, now_s: float, holding: bool,
+              resume_v: tuple[float, float] | None = None) -> tuple[bool, Threat | None]:
         """(hold, threat) for this cycle. `tracks`: every track of the world model, `movers`:
         the confirmed ones, `pose`: the rover's (x_m, y_m, vx_mps, vy_mps attributes),
-        `holding`: whether the rover is in a guard hold now. A threat is returned only when
-        it starts a stop (for the log); hold stays True for `clear_s` after the last one."""
+        `holding`: whether the rover is in a guard hold now, `resume_v`: the ENU velocity
+        (m/s) it would drive at were it let go (a held rover stands still, so a mover it would
+        close on at once looks harmless; with `resume_v` that mover keeps it held instead of
+        letting it start and stop again). A threat is returned only when it starts a stop
+        (for the log); hold stays True for `clear_s` after the last one."""
         if self.horizon_s <= 0:
             return False, None
         # confirmed movers, the track that stopped us (until it has passed, even if it lost
@@ -78,7 +82,9 @@ class MoverGuard:
         for t in candidates:
             if self._still_ignored(t):
                 continue
-            threat = self._threat(t, pose)
+            threat = self._threat(t, pose, (pose.vx_mps, pose.vy_mps))
+            if threat is None and holding and resume_v is not None:
+                threat = self._threat(t, pose, resume_v)
             if threat is not None:
                 break
         if threat is not None:
@@ -117,13 +123,14 @@ class MoverGuard:
                  *spot, t.x_m, t.y_m)
         return False
 
-    def _threat(self, t, pose) -> Threat | None:
-        """The constant-velocity closest approach of track `t` within the horizon, when it
-        comes within `stop_m` of the rover's edge while closing (or overlaps already)."""
+    def _threat(self, t, pose, rover_v: tuple[float, float]) -> Threat | None:
+        """The constant-velocity closest approach of track `t` within the horizon, the rover
+        at `pose` moving at `rover_v` (ENU m/s), when it comes within `stop_m` of the rover's
+        edge while closing (or overlaps already)."""
         px, py = t.x_m - pose.x_m, t.y_m - pose.y_m
         if math.hypot(px, py) > RANGE_M:
             return None
-        vx, vy = t.vx_mps - pose.vx_mps, t.vy_mps - pose.vy_mps
+        vx, vy = t.vx_mps - rover_v[0], t.vy_mps - rover_v[1]
         vv = vx * vx + vy * vy
         tc = 0.0 if vv < 1e-9 else min(max(-(px * vx + py * vy) / vv, 0.0), self.horizon_s)
         gap = math.hypot(px + vx * tc, py + vy * tc) - t.r_m - self.rover_radius_m

@@ -84,3 +84,25 @@ def test_a_slow_mover_that_holds_the_rover_is_not_let_go():
         hold, _ = g.check([slow], [slow], ROVER, t0 + 0.1 * k, holding=k > 0)
         assert hold, f"let go at {0.1 * k:.1f} s with the mover at {slow.x_m:.2f} m"
     assert g.ignored == {}
+
+
+def test_a_held_rover_stays_held_for_a_mover_it_would_close_on_once_let_go():
+    # 1.5 m east, crossing north at 0.3 m/s: harmless to a rover standing still (not closing,
+    # gap 1.0 m), but one driving east at 1 m/s would meet it in 1.38 s with the gaps
+    # overlapping (closest centres 0.43 m apart, radii 0.5 m)
+    crossing = Track(x_m=1.5, y_m=0.0, r_m=0.2, vy_mps=0.3, hits=5, moved_in=2)
+    g = _guard(clear_s=0.5)
+    assert g.check([crossing], [crossing], ROVER, 10.0, holding=True) == (True, None)
+    assert g.check([crossing], [crossing], ROVER, 10.6, holding=True) == (False, None)
+    g = _guard(clear_s=0.5)
+    for t in (10.0, 10.6, 11.2):
+        assert g.check([crossing], [crossing], ROVER, t, holding=True,
+                       resume_v=(1.0, 0.0)) == (True, None)
+    # driving away from it, or not holding (a moving rover is judged at its own velocity)
+    g = _guard(clear_s=0.5)
+    assert g.check([crossing], [crossing], ROVER, 10.0, holding=True,
+                   resume_v=(-1.0, 0.0)) == (True, None)
+    assert g.check([crossing], [crossing], ROVER, 10.6, holding=True,
+                   resume_v=(-1.0, 0.0)) == (False, None)
+    assert _guard().check([crossing], [crossing], ROVER, 10.0, holding=False,
+                          resume_v=(1.0, 0.0)) == (False, None)
