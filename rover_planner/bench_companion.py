@@ -11,7 +11,10 @@ Rows (one run, side by side):
    the same mock in the same run (MAVProxy timed from its "Loaded 101 waypoints from" line to
    its "Sent all 101 waypoints" line, i.e. its own protocol exchange with the mock).
 3. RSS and CPU of a `rover-planner companion` process driving the mock at speed-up 1, 10 Hz,
-   on paper-dynamic-20 with its map, sampled with psutil.
+   on paper-dynamic-20 with its map, sampled with psutil. Measured first, while this process
+   has not loaded LLVM itself: as on a rover, the companion is then the only process mapping
+   LLVM's code, whose pages it hands back after its warm-up (`companion.memory`; the kernel
+   unmaps only pages no other process maps). `rss_llvmlite_mb` says how much stayed.
 """
 
 from __future__ import annotations
@@ -311,9 +314,12 @@ def bench_resources(seconds: float) -> dict:
 def run(args) -> int:
     """Run the three measurements, print them, write `--json FILE` when asked."""
     runs = int(getattr(args, "runs", None) or 20)
-    rows = [bench_cycle(max(200, runs * 10))]
+    # the companion's resources first, before this process loads the planner (and LLVM) for
+    # the cycle row: on a rover no other process maps LLVM, and the kernel hands back only
+    # pages no other process maps (companion.memory)
+    rows = [bench_resources(20.0)]
+    rows.append(bench_cycle(max(200, runs * 10)))
     rows += bench_upload(runs)
-    rows.append(bench_resources(20.0))
     table = []
     for r in rows:
         if "median_s" in r:
