@@ -488,13 +488,20 @@ class ClosedLoop:
 
 def warm_up_planner() -> float:
     """Compile (or load from numba's cache) the kernels the companion's planner uses, with
-    the default config (`companion.loop.warm_up_planner`); wall s. The companion does the same
-    before it connects, but compiling there on a cold cache (measured on a fresh clone: 33 s)
-    would run while the sim's clock runs; done here first, the companion loads them."""
-    from companion.config import load_config
-    from companion.loop import warm_up_planner as companion_warm_up
-
-    return companion_warm_up(load_config(None))
+    the default config (`companion.loop.warm_up_planner`), in a child process; wall s. The
+    companion does the same before it connects, but compiling there on a cold cache (measured
+    on a fresh clone: 33 s) would run while the sim's clock runs; done here first, the
+    companion loads them. A child, so that this process never maps LLVM: the companions it
+    starts then hand LLVM's code pages back as on a rover (`companion.memory`), which they
+    cannot for pages another process maps too."""
+    t0 = time.perf_counter()
+    code = ("from companion.config import load_config; "
+            "from companion.loop import warm_up_planner; warm_up_planner(load_config(None))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if out.returncode != 0:
+        tail = (out.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"planner warm-up failed: {tail}")
+    return time.perf_counter() - t0
 
 
 def collision_kinds(sim_log: Path) -> dict[str, int]:
