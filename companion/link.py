@@ -139,12 +139,17 @@ def _finite(*values) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
 
 
+#: ground speed above which a GLOBAL_POSITION_INT is a corrupt frame, not a rover (cm/s)
+MAX_GROUND_SPEED_CMS = 5000
+
+
 def message_is_sane(msg) -> bool:
     """False for a message whose values are NaN or physically out of range (then dropped)."""
     t = msg.get_type()
     if t == "GLOBAL_POSITION_INT":
         return (abs(msg.lat) <= 900_000_000 and abs(msg.lon) <= 1_800_000_000
-                and (msg.lat, msg.lon) != (0, 0))
+                and (msg.lat, msg.lon) != (0, 0)
+                and math.hypot(msg.vx, msg.vy) <= MAX_GROUND_SPEED_CMS)
     if t == "ATTITUDE":
         return _finite(msg.roll, msg.pitch, msg.yaw) and abs(msg.yaw) <= 2 * math.pi + 1e-3
     if t == "HOME_POSITION":

@@ -18,6 +18,11 @@ def test_nan_and_out_of_range_are_not_sane():
     assert not message_is_sane(mav.MAVLink_global_position_int_message(
         1, 950000000, 1491652370, 0, 0, 0, 0, 0, 0))
     assert not message_is_sane(mav.MAVLink_global_position_int_message(1, 0, 0, 0, 0, 0, 0, 0, 0))
+    # 30 m/s north, 40 east: 50 m/s is the limit; a garbage 327 m/s is dropped
+    assert message_is_sane(mav.MAVLink_global_position_int_message(
+        1, -353632620, 1491652370, 0, 0, 3000, 4000, 0, 0))
+    assert not message_is_sane(mav.MAVLink_global_position_int_message(
+        1, -353632620, 1491652370, 0, 0, 32767, 0, 0, 0))
     bad_scan = mav.MAVLink_obstacle_distance_message(0, 0, [100] * 72, 5, 500, 400, 5.0, 0.0, 12)
     assert not message_is_sane(bad_scan)   # max_distance below min_distance
     nan_scan = mav.MAVLink_obstacle_distance_message(0, 0, [100] * 72, 5, 20, 1200, math.nan,
