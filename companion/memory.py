@@ -34,18 +34,19 @@ def _mappings(fragment: str):
                 yield lo, hi, parts[1]
 
 
-def resident_mb(fragment: str = LLVM_LIBRARY) -> float:
-    """Resident size (MB) of this process's mappings of files whose name contains `fragment`
-    (0.0 where /proc is not available)."""
+def resident_mb(fragment: str = LLVM_LIBRARY, private: bool = False) -> float:
+    """Resident size (MB) of this process's mappings of files whose name contains `fragment`;
+    with `private`, only the pages no other process maps (0.0 where /proc is not available)."""
     if not sys.platform.startswith("linux"):
         return 0.0
+    keys = ("Private_Clean:", "Private_Dirty:") if private else ("Rss:",)
     kb, inside = 0, False
     with open("/proc/self/smaps", encoding="ascii", errors="replace") as f:
         for line in f:
             head = line.split(maxsplit=6)
             if "-" in head[0] and len(head) >= 5 and ":" in head[3]:
                 inside = len(head) > 5 and fragment in head[5]
-            elif inside and head[0] == "Rss:":
+            elif inside and head[0] in keys:
                 kb += int(head[1])
     return kb / 1024.0
 
@@ -53,7 +54,8 @@ def resident_mb(fragment: str = LLVM_LIBRARY) -> float:
 def release_code_pages(fragment: str = LLVM_LIBRARY) -> float:
     """Unmap the resident pages of the read-only mappings of files named like `fragment`
     from this process (see the module docstring); MB of resident memory released (0.0 when
-    the platform or kernel cannot, which is logged, never raised)."""
+    the platform or kernel cannot, which is logged, never raised). Pages another process
+    maps too stay (the kernel leaves shared pages alone)."""
     if not sys.platform.startswith("linux"):
         return 0.0
     try:

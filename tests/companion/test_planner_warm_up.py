@@ -40,6 +40,7 @@ SCRIPT = textwrap.dedent(r"""
     from companion.memory import release_code_pages, resident_mb
     llvm_loaded_mb = resident_mb()
     llvm_released_mb = release_code_pages()
+    llvm_private_mb = resident_mb(private=True)
     cycles = 0
     kinds = set()
     for path in sys.argv[1:]:
@@ -81,7 +82,8 @@ SCRIPT = textwrap.dedent(r"""
     after = signatures()
     print(json.dumps({"cycles": cycles, "kinds": sorted(map(str, kinds)),
                       "llvm_loaded_mb": llvm_loaded_mb, "llvm_released_mb": llvm_released_mb,
-                      "llvm_after_mb": resident_mb(),
+                      "llvm_private_mb": llvm_private_mb,
+                      "llvm_private_after_mb": resident_mb(private=True),
                       "new": {k: after[k] - before.get(k, 0) for k in after
                               if after[k] != before.get(k, 0)}}))
 """)
@@ -100,7 +102,10 @@ def test_no_kernel_is_first_loaded_inside_the_loop():
     assert "reused" in kinds and "blocked" in kinds and "True" in kinds
     assert report["new"] == {}, f"kernels first loaded after the warm-up: {report['new']}"
     # LLVM's code, resident after the loading, was handed back and the drives never ran it
-    # again (companion.memory; where the kernel cannot, nothing was released)
+    # again (companion.memory). The kernel keeps pages another process maps too (this test
+    # process, when it has run planner tests itself), so what is checked is the pages only
+    # the child maps: none of LLVM's code left after the release (its private dirty pages,
+    # the library's relocated data, stay), and none faulted back in by the drives.
     if sys.platform.startswith("linux") and report["llvm_released_mb"] > 0:
-        assert report["llvm_loaded_mb"] > 20.0
-        assert report["llvm_after_mb"] < 0.2 * report["llvm_loaded_mb"], report
+        assert report["llvm_private_mb"] < 4.0, report
+        assert report["llvm_private_after_mb"] < report["llvm_private_mb"] + 1.0, report
