@@ -665,9 +665,8 @@ class Companion:
             truncated = True
         self._no_route_since = None
         self._blocked_since = None
-        to_goal = not truncated and (
-            math.hypot(wps[-1][0] - self.goal_m[0], wps[-1][1] - self.goal_m[1]) < world.res
-            or routing.polyline_length(route_m) <= mc.horizon_m)
+        to_goal = not truncated and routing.mission_reaches_goal(
+            wps, route_m, self.goal_m, mc.horizon_m, world.res)
         reason = self._upload_reason(pose, wps, now, uploaded_blocked, route)
         if reason is None:
             if self.holding_reason is None:
@@ -821,6 +820,8 @@ class Companion:
         self.counters["uploads"] += 1
         self.last_items = items
         self.uploaded_m = np.asarray(items_to_enu(items, self.home))
+        self.telemetry.last_reached = None      # of the mission before
+        self.telemetry.mission_state = None
         self.uploaded_to_goal = to_goal
         self._last_upload_s = self.link.clock.now_s()
         self._need_upload = None
@@ -848,11 +849,53 @@ class Companion:
             log.warning("set current item: %s", exc)
         self.telemetry.mission_current = k + 1
         self._resume()
-        self._ensure_moving()
+        self._ensure_moving(current_checked=True)
 
-    def _ensure_moving(self) -> None:
+    def _mission_done(self) -> bool:
+        """True when the autopilot has finished the mission in use: MISSION_CURRENT says so
+        (mission_state COMPLETE), or it reported its last item reached, or its current item
+        is the last and the rover is at it (both messages lost)."""
+        if self.uploaded_m is None or len(self.uploaded_m) == 0:
+            return False
+        if self.telemetry.mission_state == mavlink.MISSION_STATE_COMPLETE:
+            return True
+        last = len(self.uploaded_m)            # item 0 is home
+        if self.telemetry.last_reached is not None and self.telemetry.last_reached >= last:
+            return True
+        pose = self.telemetry.pose()
+        return (self.telemetry.mission_current == last and pose is not None
+                and math.hypot(pose.x_m - self.uploaded_m[-1][0],
+                               pose.y_m - self.uploaded_m[-1][1]) < 1.0)
+
+    def _ensure_moving(self, current_checked: bool = False) -> None:
+        """AUTO (and arming with `--auto-arm`) when the rover is not moving on the mission.
+        Unless the current item was just set from the rover's pose and checked
+        (`current_checked`, after an upload), the mission goes on from the waypoint ahead of
+        the rover, set before AUTO and only if the way there is clear: AUTO alone resumes
+        wherever the autopilot's current item is, and on a finished mission starts again
+        from item 1, back along waypoints the rover has left behind."""
         if not self._mode_allows_commands():
             return
+        if self.telemetry.mode != "AUTO" and self.uploaded_m is not None and not current_checked:
+            if self._mission_done():
+                self._need_upload = self._need_upload or "mission done"
+                return
+            pose = self.telemetry.pose()
+            if pose is None:
+                return
+            k = routing.next_waypoint_ahead((pose.x_m, pose.y_m), self.uploaded_m,
+                                            self.cfg.mission.first_wp_min_m)
+            ahead = np.vstack([[pose.x_m, pose.y_m], self.uploaded_m[k:]])
+            if not self.world.route_is_clear(ahead, skip_m=self.world.res * 2):
+                self._need_upload = self._need_upload or "mission in use blocked"
+                return
+            if self.telemetry.mission_current != k + 1:
+                try:
+                    self.mission.set_current(k + 1)
+                except (MissionError, CommandFailed) as exc:
+                    log.warning("set current item before AUTO: %s", exc)
+                    return
+                self.telemetry.mission_current = k + 1
         if self.telemetry.mode != "AUTO":
             if self.control.try_set_mode(AUTO):
                 self._engaged = True

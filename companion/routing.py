@@ -165,3 +165,20 @@ def next_waypoint_ahead(rover_xy, wps, min_ahead_m: float = 0.0) -> int:
     while k < len(p) - 1 and float(np.hypot(*(r - p[k]))) < min_ahead_m:
         k += 1
     return k
+
+
+def mission_reaches_goal(wps, route_m, goal_xy, horizon_m: float, tol_m: float) -> bool:
+    """True when the waypoints `wps` (ENU m) take the rover to the end of its route: the last
+    one lies within `tol_m` of the goal `goal_xy`, or the whole route `route_m` is no longer
+    than `horizon_m` and the last waypoint is its end. False when the waypoints were cut
+    short of that (by the horizon, or by an item limit on a slow link): the mission then
+    has to be extended before it runs out."""
+    wps = np.asarray(wps, dtype=float).reshape(-1, 2)
+    route_m = np.asarray(route_m, dtype=float).reshape(-1, 2)
+    if len(wps) == 0:
+        return False
+    last = wps[-1]
+    if math.hypot(last[0] - goal_xy[0], last[1] - goal_xy[1]) < tol_m:
+        return True
+    return (len(route_m) > 0 and polyline_length(route_m) <= horizon_m
+            and math.hypot(last[0] - route_m[-1][0], last[1] - route_m[-1][1]) < tol_m)

@@ -47,6 +47,7 @@ class Telemetry:
         self.mission_current: int | None = None
         self.mission_total: int | None = None
         self.last_reached: int | None = None
+        self.mission_state: int | None = None   # MISSION_CURRENT.mission_state (MISSION_STATE_*)
         self.statustexts: list[str] = []
         self._history: deque = deque(maxlen=40)  # recent poses, for scans stamped in between
         for t, h in (("GLOBAL_POSITION_INT", self._on_gpi), ("ATTITUDE", self._on_attitude),
@@ -97,6 +98,8 @@ class Telemetry:
         self.mission_current = int(msg.seq)
         total = getattr(msg, "total", None)
         self.mission_total = int(total) if total not in (None, 65535) else None
+        state = getattr(msg, "mission_state", 0)
+        self.mission_state = int(state) if state else None   # 0: not sent (older autopilots)
 
     def _on_reached(self, msg) -> None:
         self.last_reached = int(msg.seq)

@@ -93,3 +93,19 @@ def test_next_waypoint_ahead_follows_a_rover_that_drove_on():
     # a waypoint closer than min_ahead_m is skipped (it would be "reached" at once)
     assert next_waypoint_ahead((1.9, 0.05), wps, min_ahead_m=0.4) == 2
     assert next_waypoint_ahead((5.0, 5.0), wps[:1]) == 0
+
+
+def test_a_mission_cut_short_does_not_count_as_reaching_the_goal():
+    from companion.routing import mission_reaches_goal
+
+    goal = (10.0, 0.0)
+    route = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]])     # 10 m, inside a 30 m horizon
+    assert mission_reaches_goal([[5.0, 0.0], [10.0, 0.0]], route, goal, 30.0, 0.1)
+    # the waypoints stop at 5 m (an item limit): the route fits the horizon, the mission not
+    assert not mission_reaches_goal([[2.5, 0.0], [5.0, 0.0]], route, goal, 30.0, 0.1)
+    # a route ending short of the goal point (its disc) counts when the mission ends it ...
+    near = np.array([[0.0, 0.0], [9.7, 0.0]])
+    assert mission_reaches_goal([[9.7, 0.0]], near, goal, 30.0, 0.1)
+    # ... but not when the route is longer than the horizon
+    assert not mission_reaches_goal([[9.7, 0.0]], near, goal, 5.0, 0.1)
+    assert not mission_reaches_goal(np.zeros((0, 2)), route, goal, 30.0, 0.1)

@@ -247,3 +247,49 @@ def test_a_hold_keeps_the_reason_of_a_pending_upload(autopilot):
         assert comp._need_upload == "resume after hold"
     finally:
         link.close()
+
+
+def test_auto_resumes_from_the_waypoint_ahead_and_never_restarts_a_finished_mission(autopilot):
+    """AUTO resumes wherever the autopilot's current item is, and on a finished mission starts
+    it again from item 1, back along waypoints the rover has left behind. Re-engaging, the
+    companion sets the waypoint ahead of the rover as current first (when the way there is
+    clear), and asks for a new mission instead when the mission is finished or blocked."""
+    import time
+
+    import numpy as np
+
+    from companion.config import Config
+    from companion.loop import Companion, GoalSpec
+
+    link = connect(autopilot)
+    try:
+        comp = Companion(Config(), link, GoalSpec(x_m=6.0, y_m=2.0))
+        comp.sync(first=True)                     # home, world (the rover at home, heading east)
+        deadline = time.monotonic() + 10.0
+        while comp.telemetry.pose() is None and time.monotonic() < deadline:
+            link.poll(0.05)
+        pose = comp.telemetry.pose()
+        assert pose is not None and abs(pose.x_m) < 0.1 and abs(pose.y_m) < 0.1
+        comp._need_upload = None
+        # a mission the rover has driven half of: it stands between items 2 and 3
+        comp.uploaded_m = np.array([[-2.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+        comp.telemetry.mode, comp.telemetry.mission_current = "HOLD", 1
+        comp._ensure_moving()
+        assert autopilot.current == 3                    # the waypoint ahead, set first ...
+        assert autopilot.mode_log and autopilot.mode_log[-1][1] == AUTO   # ... then AUTO
+        assert comp._need_upload is None
+        # finished (the autopilot says so): no AUTO, a new mission instead
+        sent = len(autopilot.mode_log)
+        comp.telemetry.mode, comp.telemetry.mission_state = "HOLD", mavlink.MISSION_STATE_COMPLETE
+        comp._ensure_moving()
+        assert comp._need_upload == "mission done" and len(autopilot.mode_log) == sent
+        # the way to the waypoint ahead is blocked now: no AUTO either
+        comp._need_upload, comp.telemetry.mission_state = None, None
+        from planner.grid import GridMap
+        wall = np.zeros((10, 4), dtype=bool)
+        wall[:, 1:3] = True                      # x 0.5-0.7 m, y -1..1 m (0.1 m cells)
+        comp.world.add_prior_map(GridMap(wall, resolution=0.1, origin=(0.4, -1.0)))
+        comp._ensure_moving()
+        assert comp._need_upload == "mission in use blocked" and len(autopilot.mode_log) == sent
+    finally:
+        link.close()
