@@ -833,12 +833,11 @@ class Companion:
         pose = self.telemetry.pose()
         k = 0
         if pose is not None:
-            k = routing.next_waypoint_ahead((pose.x_m, pose.y_m), self.uploaded_m,
-                                            self.cfg.mission.first_wp_min_m)
-            ahead = np.vstack([[pose.x_m, pose.y_m], self.uploaded_m[k:]])
-            if not self.world.route_is_clear(ahead, skip_m=self.world.res * 2):
-                log.info("the way from the rover to item %d is blocked now (the upload took "
-                         "%.0f ms): HOLD, plan again", k + 1, 1000 * (time.perf_counter() - t0))
+            k = self._waypoint_ahead_if_clear(pose)
+            if k is None:
+                log.info("the way from the rover to the waypoint ahead is blocked now (the "
+                         "upload took %.0f ms): HOLD, plan again",
+                         1000 * (time.perf_counter() - t0))
                 self.hold("mission overtaken")
                 self._need_upload = "mission overtaken"
                 self.planner = None
@@ -850,6 +849,14 @@ class Companion:
         self.telemetry.mission_current = k + 1
         self._resume()
         self._ensure_moving(current_checked=True)
+
+    def _waypoint_ahead_if_clear(self, pose) -> int | None:
+        """Index into `uploaded_m` of the next waypoint ahead of `pose`, or None when the way
+        from the rover through it and on along the mission fails the route check."""
+        k = routing.next_waypoint_ahead((pose.x_m, pose.y_m), self.uploaded_m,
+                                        self.cfg.mission.first_wp_min_m)
+        ahead = np.vstack([[pose.x_m, pose.y_m], self.uploaded_m[k:]])
+        return k if self.world.route_is_clear(ahead, skip_m=self.world.res * 2) else None
 
     def _mission_done(self) -> bool:
         """True when the autopilot has finished the mission in use: MISSION_CURRENT says so
@@ -883,10 +890,8 @@ class Companion:
             pose = self.telemetry.pose()
             if pose is None:
                 return
-            k = routing.next_waypoint_ahead((pose.x_m, pose.y_m), self.uploaded_m,
-                                            self.cfg.mission.first_wp_min_m)
-            ahead = np.vstack([[pose.x_m, pose.y_m], self.uploaded_m[k:]])
-            if not self.world.route_is_clear(ahead, skip_m=self.world.res * 2):
+            k = self._waypoint_ahead_if_clear(pose)
+            if k is None:
                 self._need_upload = self._need_upload or "mission in use blocked"
                 return
             if self.telemetry.mission_current != k + 1:
