@@ -212,6 +212,10 @@ def test_blind_rover_holds_within_1_5_s_and_resumes(autopilot):
             raise AssertionError(f"mode {mode} never set after {after_ms} ms: {autopilot.mode_log}")
 
         t_auto = wait_mode(AUTO, 0)
+        import time
+        deadline = time.monotonic() + 10.0      # arming follows AUTO by one command exchange
+        while not autopilot.armed and time.monotonic() < deadline:
+            time.sleep(0.02)
         assert len(autopilot.mission) >= 2 and autopilot.armed
         autopilot.scans_paused.set()
         t_blind = autopilot.boot_ms()
